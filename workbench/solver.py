@@ -1,0 +1,116 @@
+"""The one small interface every solver implements, and the registry of solver names.
+
+A solver reads a :class:`~workbench.case.Case` and a dict of settings, and writes into a
+:class:`~workbench.results.RunDirectory`:
+
+    result = solver.run(case, settings, run_dir, progress)
+
+It pushes probe values into ``run_dir.sampler`` as it goes (so a failed run keeps what it reached),
+writes snapshots under ``run_dir.snapshot_dir`` and returns a :class:`SolverResult` with counts and
+statistics for ``meta.json``. It raises :class:`~workbench.errors.SolverFailure` when the run cannot
+finish. It never reads the CLI, and never writes meta.json or probes.csv itself: the runner does.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any
+
+from .case import Case
+from .errors import InputError, WorkbenchError
+
+PROFILES = ("default", "quick")
+
+
+@dataclass
+class SolverResult:
+    steps: int
+    counts: dict[str, int] = field(default_factory=dict)
+    resolution: float | None = None
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+class Solver:
+    """Base class: subclasses set the class attributes and implement ``default_settings`` and ``run``."""
+
+    name: str = ""
+    variant: str | None = None
+    #: bump when the numerics change so that old runs are not reused
+    version: str = "1"
+    description: str = ""
+    #: setting name -> one-line help; every key of default_settings must be documented here
+    settings_help: dict[str, str] = {}
+
+    def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
+        raise NotImplementedError
+
+    def check_case(self, case: Case) -> None:
+        """Raise InputError if this solver cannot run the case (called before any file is written)."""
+
+    def run(self, case: Case, settings: dict[str, Any], run_dir, progress) -> SolverResult:
+        raise NotImplementedError
+
+    def bench_settings(self, case: Case) -> list[tuple[str, dict[str, Any]]]:
+        """Labelled setting overrides that ``workbench bench`` measures (default: one, as is)."""
+        return [("default", {})]
+
+    # ---- shared settings handling -------------------------------------------------------------
+
+    def resolve_settings(self, case: Case, overrides: dict[str, Any] | None = None,
+                         profile: str = "default") -> dict[str, Any]:
+        """Defaults for the case and profile, updated by ``overrides`` (checked by name and type)."""
+        if profile not in PROFILES:
+            raise InputError(None, "--profile", f"unknown profile {profile!r}", " | ".join(PROFILES))
+        settings = dict(self.default_settings(case, profile))
+        for key, value in (overrides or {}).items():
+            if key not in settings:
+                raise InputError(None, f"--set {key}", f"solver {self.name} has no setting {key!r}",
+                                 ", ".join(sorted(settings)) or "none")
+            settings[key] = _coerce(self.name, key, value, settings[key])
+        return settings
+
+
+def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:
+    """Give an override the type of the default (ints may stand for floats; None takes anything)."""
+    if default is None or value is None:
+        return value
+    where = f"--set {key}"
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        raise InputError(None, where, f"must be true or false, got {value!r}")
+    if isinstance(default, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise InputError(None, where, f"must be an integer, got {value!r}")
+    if isinstance(default, float):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise InputError(None, where, f"must be a number, got {value!r}")
+    if isinstance(default, str):
+        if isinstance(value, str):
+            return value
+        raise InputError(None, where, f"must be a string, got {value!r}")
+    return value
+
+
+#: solver name -> (module, class). Each issue that adds a solver adds its line here.
+_REGISTRY: dict[str, tuple[str, str]] = {
+    "linear": ("workbench.linear", "LinearSolver"),
+}
+
+
+def solver_names() -> list[str]:
+    return list(_REGISTRY)
+
+
+def get_solver(name: str) -> Solver:
+    if name not in _REGISTRY:
+        raise InputError(None, "--solver", f"unknown solver {name!r}", ", ".join(_REGISTRY))
+    module, cls = _REGISTRY[name]
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as err:
+        raise WorkbenchError(f"solver {name!r} could not be loaded: {err}") from None
+    return getattr(mod, cls)()
