@@ -113,6 +113,20 @@ def cmd_validate(args) -> int:
                     report_dir=Path(args.report) if args.report else None, force=args.force)
 
 
+def cmd_report(args) -> int:
+    from .case import builtin_case_names, load_case
+    from .report import build_report
+
+    cases = [load_case(c) for c in (args.cases or builtin_case_names())]
+    res = build_report(cases, Path(args.out), runs_root=_runs_root(args), update_baseline=args.update_baseline,
+                       record=not args.no_history)
+    print(res.html)
+    print(res.pdf)
+    for r in res.regressions:
+        print(f"regression: {r}", file=sys.stderr)
+    return 1 if res.regressions and args.strict else 0
+
+
 def cmd_bench(args) -> int:
     from .bench import bench
 
@@ -179,6 +193,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--report", help="report folder (default: reports/latest)")
     s.add_argument("--force", action="store_true", help="re-run even where complete runs exist")
     s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("report", help="compare the newest complete runs with experiment and build HTML + PDF")
+    s.add_argument("--cases", nargs="+", help="cases to report (default: every built-in case)")
+    s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
+    s.add_argument("--out", default=str(Path("reports") / "latest"), help="report folder (default: reports/latest)")
+    s.add_argument("--update-baseline", action="store_true",
+                   help="accept the current figures as reports/baselines/<case>.json")
+    s.add_argument("--no-history", action="store_true", help="do not record the figures in reports/history")
+    s.add_argument("--strict", action="store_true", help="exit 1 when a metric regressed against its baseline")
+    s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("bench", help="benchmark a solver on a case (default: case1, 1 s simulated)")
     s.add_argument("solver")

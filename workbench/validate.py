@@ -65,4 +65,10 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
     report_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(report_dir / "validation_runs.json", {"profile": profile, "runs": rows})
     print(f"validate: {len(rows)} runs, {failures} failed; summary in {report_dir / 'validation_runs.json'}")
-    return 1 if failures else 0
+    from .report import build_report
+
+    res = build_report([load_case(n) for n in case_names], report_dir, runs_root=runs_root)
+    print(f"validate: report {res.html} and {res.pdf}")
+    for r in res.regressions:
+        print(f"validate: regression: {r}", file=sys.stderr)
+    return 1 if failures or res.regressions else 0

@@ -1,0 +1,120 @@
+"""Comparison operators against known answers, and the report built from synthetic runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import workbench.runner as runner
+from workbench.case import load_case
+from workbench.compare.case_compare import compare_case
+from workbench.compare.signals import best_lag, error_norms, high_frequency_share, window_extremes
+from workbench.history import check_baseline, load_history, write_baseline
+from workbench.report import build_report
+from workbench.solver import Solver, SolverResult
+
+
+def test_window_extremes_known_answer():
+    t = np.arange(1, 21) * 0.001  # 1..20 ms
+    p = np.arange(1, 21, dtype=float)
+    env = window_extremes(t, p, 0.005)
+    np.testing.assert_allclose(env["t"], [0.0025, 0.0075, 0.0125, 0.0175])
+    np.testing.assert_allclose(env["p_min"], [1, 6, 11, 16])
+    np.testing.assert_allclose(env["p_max"], [5, 10, 15, 20])
+
+
+def test_best_lag_finds_a_known_shift():
+    t = np.arange(0, 10, 0.001)
+    ref = np.sin(2 * np.pi * t / 1.7) + 0.3 * np.sin(2 * np.pi * t / 0.37)
+    late = np.sin(2 * np.pi * (t - 0.042) / 1.7) + 0.3 * np.sin(2 * np.pi * (t - 0.042) / 0.37)
+    lag, corr = best_lag(t, ref, t, late, 0.25)
+    assert lag == pytest.approx(0.042, abs=1.5e-3) and corr > 0.999
+
+
+def test_high_frequency_share_of_a_known_mix():
+    t = np.arange(0, 2, 0.001)
+    p = np.sin(2 * np.pi * 10 * t) + 0.5 * np.sin(2 * np.pi * 100 * t)
+    assert high_frequency_share(t, p, 50.0) == pytest.approx(0.25 / 1.25, rel=1e-6)
+    assert high_frequency_share(t, np.sin(2 * np.pi * 5 * t), 50.0) < 1e-6
+
+
+def test_error_norms_known_answer():
+    t = np.linspace(0, 1, 1001)
+    e = error_norms(t, np.sin(2 * np.pi * t), t, np.sin(2 * np.pi * t) + 0.1)
+    assert e["rms_pa"] == pytest.approx(0.1) and e["nrms"] == pytest.approx(0.05) and e["correlation"] == pytest.approx(1)
+
+
+IMPACTS = [(1.2, 3000.0), (2.9, 3500.0), (4.6, 2800.0)]  # (t, peak above the quiet level) of the reference
+
+
+def synthetic(t, scale=1.0, shift=0.0):
+    quiet = 500 + 200 * np.sin(2 * np.pi * t / 1.7)
+    spikes = sum(scale * a * np.exp(-0.5 * ((t - tk - shift) / 0.004) ** 2) for tk, a in IMPACTS)
+    return quiet + spikes
+
+
+def make_solver(name, scale, shift):
+    class Synthetic(Solver):
+        settings_help = {"resolution": "unused"}
+
+        def default_settings(self, case, profile="default"):
+            return {"resolution": 0.01}
+
+        def run(self, case, settings, run_dir, progress):
+            t = run_dir.sampler.times
+            run_dir.sampler.push_series(t, np.column_stack([synthetic(t, scale, shift)] * len(case.probes)))
+            return SolverResult(steps=len(t), counts={"cells": 1})
+
+    Synthetic.name = name
+    return Synthetic()
+
+
+@pytest.fixture
+def synthetic_runs(monkeypatch, runs_root):
+    solvers = {"openfoam": make_solver("openfoam", 1.0, 0.0), "mps": make_solver("mps", 1.2, 0.010)}
+    monkeypatch.setattr(runner, "get_solver", lambda name: solvers[name])
+    case = load_case("case1").with_end_time(6.0)
+    for name in solvers:
+        runner.run_case(case, name, runs_root=runs_root, show_progress=False)
+    return case
+
+
+def test_case_comparison_recovers_known_peak_and_timing_errors(synthetic_runs, runs_root):
+    cmp = compare_case(synthetic_runs, runs_root=runs_root)
+    assert list(cmp.runs) == ["mps", "openfoam"]
+    pc = cmp.probes[0]
+    assert pc.reference_kind == "solver:openfoam"  # case1 has no experiment
+    np.testing.assert_allclose(pc.reference_impacts["t"], [t for t, _ in IMPACTS], atol=1e-3)
+    m = pc.impacts["mps"]
+    quiet = 500 + 200 * np.sin(2 * np.pi * m["t_ref"].to_numpy() / 1.7)
+    expected = (1.2 * np.array([a for _, a in IMPACTS]) + quiet) / (np.array([a for _, a in IMPACTS]) + quiet)
+    np.testing.assert_allclose(m["peak_ratio"], expected, rtol=0.01)
+    np.testing.assert_allclose(m["timing_error_ms"], 10.0, atol=1.01)
+    s = pc.summary["mps"]
+    assert s["n_matched"] == 3 and s["mean_abs_timing_error_ms"] == pytest.approx(10.0, abs=1.01)
+    assert s["best_lag_ms"] == pytest.approx(10.0, abs=1.01)  # the spikes dominate the correlation
+
+
+def test_report_says_what_it_compares_and_tracks_history(synthetic_runs, runs_root, tmp_path):
+    out = tmp_path / "report"
+    hist, base = tmp_path / "history", tmp_path / "baselines"
+    res = build_report([synthetic_runs], out, runs_root=runs_root, history_dir=hist, baseline_dir=base,
+                       update_baseline=True)
+    html = res.html.read_text()
+    assert "No experiment curves are available for this case" in html
+    assert "ASSUMED" in html and "solver openfoam" in html
+    assert res.pdf.stat().st_size > 10_000 and (out / "figures" / "case1_P1_history.png").is_file()
+    metrics = json.loads((out / "case1" / "metrics.json").read_text())
+    ratio = metrics["probes"]["P1"]["solvers"]["mps"]["summary"]["mean_peak_ratio"]
+    assert 1.1 < ratio < 1.2
+    assert not res.regressions
+    h = load_history(hist)
+    assert set(h["solver"]) == {"mps"} and "mean_abs_peak_error_pct" in set(h["metric"])
+    # a worse run is flagged against the baseline
+    worse = json.loads(json.dumps(metrics))
+    worse["probes"]["P1"]["solvers"]["mps"]["summary"]["mean_abs_peak_error_pct"] += 20
+    assert any("mean_abs_peak_error_pct" in r for r in check_baseline(worse, base))
+    write_baseline(worse, base)
+    assert check_baseline(metrics, base) == []

@@ -1,0 +1,252 @@
+"""Line up every run of one case with the experiment (or, without one, with a reference solver).
+
+Per probe:
+
+1. **Reference.** The experiment curve for the probe if the case has one; otherwise the run of the
+   first solver in ``REFERENCE_ORDER`` that is present (OpenFOAM first: it is the independent
+   cross-check), and the report says so plainly.
+2. **Like for like.** When the reference is a min/max envelope over windows of width w (SPHERIC),
+   each simulated series is reduced to the same windows (:func:`window_extremes`), so that a peak
+   compares with a peak of the same time resolution.
+3. **Reference impacts.** The stored impact peaks of the experiment, else the impact detector of
+   :mod:`workbench.compare.peaks` on the reference.
+4. **Simulated impacts.** For reference impact i at t_i, the simulated impact is the maximum of the
+   simulated series within t_i +- W, W = a quarter of the reference's dominant period (or a quarter
+   of the detector's event separation). Peak ratio = p_sim / p_ref; timing error = t_sim - t_i.
+5. **Whole-record figures.** RMS difference and correlation against the reference (envelope mid-line
+   for envelopes), the best time lag within +-0.25 s by cross-correlation, and the share of
+   fluctuation energy above 50 Hz (the paper's 'high-frequency oscillation').
+
+The result is plain JSON (``metrics.json``): nothing here reaches back into solvers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..case import Case
+from ..results import RunRecord, find_runs
+from .peaks import describe_criteria, detect_impact_peaks
+from .signals import best_lag, error_norms, high_frequency_share, window_extremes
+
+#: reference solver when a case has no experiment curves, first present wins
+REFERENCE_ORDER = ("openfoam", "mps", "levelset", "mps-traditional", "linear")
+#: order of solvers in tables and figures
+SOLVER_ORDER = ("mps", "mps-traditional", "levelset", "openfoam", "linear")
+MAX_LAG_S = 0.25
+HF_CUTOFF_HZ = 50.0
+
+
+@dataclass
+class Signal:
+    """One pressure history at one probe: a run's series or an experiment curve."""
+
+    label: str
+    kind: str  # "series" | "envelope"
+    t: np.ndarray
+    p: np.ndarray  # the series, or the envelope maximum
+    p_min: np.ndarray | None = None
+    source: str = ""
+
+    @property
+    def mid(self) -> np.ndarray:
+        return self.p if self.p_min is None else 0.5 * (self.p + self.p_min)
+
+
+@dataclass
+class ProbeComparison:
+    probe: str
+    assumed: bool
+    note: str
+    reference: Signal | None
+    reference_kind: str  # "experiment" | "solver:<name>" | "none"
+    signals: dict[str, Signal]
+    reference_impacts: pd.DataFrame | None = None
+    detector: str = ""
+    impacts: dict[str, pd.DataFrame] = field(default_factory=dict)
+    summary: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def latest_runs(case: Case, runs_root: Path | None = None) -> dict[str, RunRecord]:
+    """The newest complete run of each solver whose case content matches ``case`` exactly."""
+    found: dict[str, RunRecord] = {}
+    for rec in find_runs(runs_root, case=case.name):
+        if rec.meta.get("case", {}).get("content_hash") != case.content_hash():
+            continue
+        found.setdefault(rec.solver, rec)
+    return {s: found[s] for s in sorted(found, key=_solver_rank)}
+
+
+def _solver_rank(name: str) -> int:
+    return SOLVER_ORDER.index(name) if name in SOLVER_ORDER else len(SOLVER_ORDER)
+
+
+def _run_signals(runs: dict[str, RunRecord], probe: str) -> dict[str, Signal]:
+    out = {}
+    for solver, rec in runs.items():
+        df = rec.probes()
+        if probe in df:
+            ok = np.isfinite(df[probe].to_numpy())
+            out[solver] = Signal(solver, "series", df["t"].to_numpy()[ok], df[probe].to_numpy()[ok],
+                                 source=str(rec.path))
+    return out
+
+
+def _experiment_signal(experiment, probe: str) -> Signal | None:
+    if experiment is None:
+        return None
+    curve = experiment.curve_for(probe)
+    if curve is None:
+        return None
+    d = curve.data
+    if curve.kind == "envelope":
+        return Signal("experiment", "envelope", d["t"].to_numpy(), d["p_max"].to_numpy(), d["p_min"].to_numpy(),
+                      source=str(curve.file))
+    return Signal("experiment", "series", d["t"].to_numpy(), d["p"].to_numpy(), source=str(curve.file))
+
+
+def _like_reference(sig: Signal, ref: Signal) -> Signal:
+    """A simulated series reduced to the reference's envelope windows (or unchanged for a series)."""
+    if ref.kind != "envelope":
+        return sig
+    width = float(np.median(np.diff(ref.t)))
+    first = float(ref.t[0] - 0.5 * width)
+    env = window_extremes(sig.t, sig.p, width, t_first=first)
+    return Signal(sig.label, "envelope", env["t"].to_numpy(), env["p_max"].to_numpy(), env["p_min"].to_numpy(),
+                  source=sig.source)
+
+
+def _reference_impacts(ref: Signal, experiment, probe: str) -> tuple[pd.DataFrame, str, float]:
+    """(impacts, detector description, half-width W of the matching window)."""
+    detected = detect_impact_peaks(ref.t, ref.p)
+    attrs = detected.attrs
+    period = attrs.get("period")
+    half_window = 0.25 * period if period else 0.5 * attrs["min_separation"]
+    stored = getattr(experiment, "peaks", None) if ref.label == "experiment" else None
+    if stored is not None and len(stored):
+        rows = stored[stored["probe"] == probe]
+        if len(rows):
+            impacts = rows[["impact", "t", "p"]].reset_index(drop=True)
+            return impacts, "stored experiment peaks; detector on the reference: " + describe_criteria(attrs), half_window
+    return detected[["impact", "t", "p"]], describe_criteria(attrs), half_window
+
+
+def _match_impacts(ref_impacts: pd.DataFrame, sig: Signal, half_window: float) -> pd.DataFrame:
+    rows = []
+    for _, r in ref_impacts.iterrows():
+        sel = (sig.t >= r.t - half_window) & (sig.t <= r.t + half_window)
+        if not sel.any():
+            rows.append({"impact": int(r.impact), "t_ref": r.t, "p_ref": r.p, "t": np.nan, "p": np.nan,
+                         "peak_ratio": np.nan, "peak_error_pct": np.nan, "timing_error_ms": np.nan})
+            continue
+        i = np.flatnonzero(sel)[int(np.argmax(sig.p[sel]))]
+        ratio = sig.p[i] / r.p if r.p != 0 else np.nan
+        rows.append({"impact": int(r.impact), "t_ref": float(r.t), "p_ref": float(r.p), "t": float(sig.t[i]),
+                     "p": float(sig.p[i]), "peak_ratio": float(ratio), "peak_error_pct": float(100 * (ratio - 1)),
+                     "timing_error_ms": float(1000 * (sig.t[i] - r.t))})
+    return pd.DataFrame(rows)
+
+
+def _summary(matched: pd.DataFrame, sig: Signal, ref: Signal, raw: Signal) -> dict[str, Any]:
+    out: dict[str, Any] = {"n_impacts": int(len(matched)), "n_matched": int(matched["p"].notna().sum())}
+    if len(matched) and matched["p"].notna().any():
+        out.update(
+            mean_peak_ratio=float(matched["peak_ratio"].mean()),
+            mean_abs_peak_error_pct=float(matched["peak_error_pct"].abs().mean()),
+            max_abs_peak_error_pct=float(matched["peak_error_pct"].abs().max()),
+            mean_abs_timing_error_ms=float(matched["timing_error_ms"].abs().mean()),
+            mean_timing_error_ms=float(matched["timing_error_ms"].mean()),
+        )
+    out.update(error_norms(ref.t, ref.mid, sig.t, sig.mid))
+    lag, corr = best_lag(ref.t, ref.mid, sig.t, sig.mid, MAX_LAG_S)
+    out.update(best_lag_ms=1000 * lag if np.isfinite(lag) else None, correlation_at_best_lag=corr)
+    out["hf_energy_share"] = high_frequency_share(raw.t, raw.p, HF_CUTOFF_HZ)
+    out["max_p"] = float(np.max(raw.p))
+    return out
+
+
+def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], experiment) -> ProbeComparison:
+    probe = next(p for p in case.probes if p.name == probe_name)
+    signals = _run_signals(runs, probe_name)
+    ref = _experiment_signal(experiment, probe_name)
+    ref_kind = "experiment" if ref is not None else "none"
+    if ref is None:
+        for name in REFERENCE_ORDER:
+            if name in signals:
+                ref, ref_kind = signals[name], f"solver:{name}"
+                break
+    pc = ProbeComparison(probe_name, probe.assumed, probe.note, ref, ref_kind, signals)
+    if ref is None:
+        return pc
+    impacts, detector, half_window = _reference_impacts(ref, experiment, probe_name)
+    pc.reference_impacts, pc.detector = impacts, detector + f"; matching window +-{half_window:.3g} s"
+    for label, sig in signals.items():
+        if ref_kind == f"solver:{label}":
+            continue
+        like = _like_reference(sig, ref)
+        matched = _match_impacts(impacts, like, half_window)
+        pc.impacts[label] = matched
+        pc.summary[label] = _summary(matched, like, ref, sig)
+    return pc
+
+
+@dataclass
+class CaseComparison:
+    case: Case
+    runs: dict[str, RunRecord]
+    experiment: Any
+    probes: list[ProbeComparison]
+
+    def to_json(self) -> dict[str, Any]:
+        exp = self.experiment
+        return {
+            "case": self.case.name,
+            "content_hash": self.case.content_hash(),
+            "experiment": None if exp is None else {"folder": str(exp.folder), "citation": exp.citation},
+            "experiment_note": self.case.experiment.note,
+            "runs": {s: {"run_dir": str(r.path), "resolution": r.meta.get("resolution"),
+                         "counts": r.meta.get("counts"), "steps": r.meta.get("steps"),
+                         "wall_time_s": r.meta.get("wall_time_s"), "git_commit": r.meta.get("git_commit"),
+                         "settings": r.meta.get("settings")} for s, r in self.runs.items()},
+            "probes": {
+                pc.probe: {
+                    "assumed": pc.assumed, "note": pc.note, "reference": pc.reference_kind,
+                    "detector": pc.detector,
+                    "reference_impacts": [] if pc.reference_impacts is None
+                    else _records(pc.reference_impacts),
+                    "solvers": {label: {"summary": _clean(pc.summary[label]), "impacts": _records(df)}
+                                for label, df in pc.impacts.items()},
+                } for pc in self.probes
+            },
+        }
+
+
+def _records(df: pd.DataFrame) -> list[dict]:
+    return [_clean(r) for r in df.to_dict(orient="records")]
+
+
+def _clean(d: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (np.floating, float)):
+            v = None if not np.isfinite(v) else round(float(v), 6)
+        elif isinstance(v, np.integer):
+            v = int(v)
+        out[k] = v
+    return out
+
+
+def compare_case(case: Case, runs: dict[str, RunRecord] | None = None, experiment=None,
+                 runs_root: Path | None = None) -> CaseComparison:
+    """Compare every run of ``case`` (default: the newest matching run of each solver)."""
+    if runs is None:
+        runs = latest_runs(case, runs_root)
+    if experiment is None and case.experiment.source is not None:
+        from ..experiment import experiment_for_case
+        experiment = experiment_for_case(case)
+    return CaseComparison(case, runs, experiment, [compare_probe(case, p.name, runs, experiment) for p in case.probes])
