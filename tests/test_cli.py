@@ -129,3 +129,18 @@ def test_doctor_reports_what_is_installed():
     assert r.returncode == 0
     for text in ("numba", "pyamg", "interFoam", "solvers:"):
         assert text in r.stdout
+
+
+def test_validate_runs_the_plan_and_builds_the_report(tmp_path):
+    case = tmp_path / "short.toml"
+    case.write_text((Path(__file__).parents[1] / "workbench" / "cases" / "case1.toml").read_text()
+                    .replace('name = "case1"', 'name = "short"').replace("end_time = 10.0", "end_time = 0.5")
+                    .replace("snapshot_times = [4.0, 4.5, 5.0, 5.5, 6.0]", "snapshot_times = [0.5]"))
+    r = wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
+           tmp_path / "rep", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "rep" / "index.html").is_file() and (tmp_path / "rep" / "report.pdf").is_file()
+    assert (tmp_path / "rep" / "short" / "metrics.json").is_file()
+    assert (tmp_path / "reports" / "history" / "metrics.csv").is_file()
+    html = (tmp_path / "rep" / "index.html").read_text()
+    assert "No experiment curves are available" in html and "ASSUMED" in html
