@@ -75,11 +75,18 @@ def describe_case(name_or_path: str) -> str:
 
 
 def experiment_lines(case: Case) -> list[str]:
+    from .errors import InputError
+    from .experiment import experiment_for_case
+
     e = case.experiment
     if e.source is None:
-        lines = ["experiment: none available for this case"]
+        lines = ["experiment: none available for this case -- no experiment curves, so runs are compared with "
+                 "each other (and with OpenFOAM) only"]
     else:
-        lines = [f"experiment: {e.source}"]
+        try:
+            lines = experiment_for_case(case).summary_lines()
+        except InputError as err:
+            lines = [f"experiment: {e.source}", f"  CANNOT BE LOADED: {err}"]
     if e.note:
         lines.append(f"  note: {e.note}")
     return lines

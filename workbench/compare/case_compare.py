@@ -11,8 +11,10 @@ Per probe:
 3. **Reference impacts.** The stored impact peaks of the experiment, else the impact detector of
    :mod:`workbench.compare.peaks` on the reference.
 4. **Simulated impacts.** For reference impact i at t_i, the simulated impact is the maximum of the
-   simulated series within t_i +- W, W = a quarter of the reference's dominant period (or a quarter
-   of the detector's event separation). Peak ratio = p_sim / p_ref; timing error = t_sim - t_i.
+   simulated series within t_i +- W, W = a quarter of the reference's dominant period (or half the
+   detector's event separation). A maximum on the window's edge is no impact (the series is still
+   rising or falling there): the impact counts as missed. Peak ratio = p_sim / p_ref; timing
+   error = t_sim - t_i.
 5. **Whole-record figures.** RMS difference and correlation against the reference (envelope mid-line
    for envelopes), the best time lag within +-0.25 s by cross-correlation, and the share of
    fluctuation energy above 50 Hz (the paper's 'high-frequency oscillation').
@@ -144,7 +146,14 @@ def _match_impacts(ref_impacts: pd.DataFrame, sig: Signal, half_window: float) -
             rows.append({"impact": int(r.impact), "t_ref": r.t, "p_ref": r.p, "t": np.nan, "p": np.nan,
                          "peak_ratio": np.nan, "peak_error_pct": np.nan, "timing_error_ms": np.nan})
             continue
-        i = np.flatnonzero(sel)[int(np.argmax(sig.p[sel]))]
+        idx = np.flatnonzero(sel)
+        j = int(np.argmax(sig.p[sel]))
+        if (j == 0 and idx[0] > 0) or (j == len(idx) - 1 and idx[-1] < len(sig.t) - 1):
+            # the maximum sits on the window's edge: the series is still rising there, no impact here
+            rows.append({"impact": int(r.impact), "t_ref": r.t, "p_ref": r.p, "t": np.nan, "p": np.nan,
+                         "peak_ratio": np.nan, "peak_error_pct": np.nan, "timing_error_ms": np.nan})
+            continue
+        i = idx[j]
         ratio = sig.p[i] / r.p if r.p != 0 else np.nan
         rows.append({"impact": int(r.impact), "t_ref": float(r.t), "p_ref": float(r.p), "t": float(sig.t[i]),
                      "p": float(sig.p[i]), "peak_ratio": float(ratio), "peak_error_pct": float(100 * (ratio - 1)),
