@@ -127,6 +127,62 @@ def cmd_report(args) -> int:
     return 1 if res.regressions and args.strict else 0
 
 
+def cmd_digitise(args) -> int:
+    from .experiment.digitise import digitise, list_colours, load_image
+
+    if args.list_colours:
+        for colour, count in list_colours(load_image(args.image)):
+            print(f"{colour}  {count} px")
+        return 0
+    if not args.probe:
+        raise InputError(None, "--probe", "missing", "the name of the case probe the curve measures, e.g. P1")
+    r = digitise(args.image, x_cal=args.x_cal, y_cal=args.y_cal, x_log=args.x_log, y_log=args.y_log,
+                 colour=args.colour, tolerance=args.tolerance, pick=args.pick, line_width=args.line_width,
+                 region=args.region, exclude=args.exclude or (), link=args.link, min_span=args.min_span,
+                 extrema=not args.no_extrema_correction, drop_occluded=not args.keep_occluded,
+                 points=args.points, points_file=args.points_file, probe=args.probe, name=args.name,
+                 out=args.out, t_unit=args.t_unit, p_unit=args.p_unit, time_offset=args.time_offset,
+                 force=args.force)
+    print(f"{len(r.t)} points, t {r.t[0]:.6g} .. {r.t[-1]:.6g} {args.t_unit}, "
+          f"{args.probe} {r.value.min():.6g} .. {r.value.max():.6g} {args.p_unit} ({r.method})")
+    print(f"curve:   {r.csv}")
+    print(f"overlay: {r.overlay}  (check the points by eye)")
+    print(f"source:  {r.source_toml} ({r.source_written}; fill in every TODO before use)")
+    return 0
+
+
+def cmd_experiment_check(args) -> int:
+    from .experiment import compare_stored_peaks, load_experiment
+
+    src = load_experiment(args.folder)
+    print("\n".join(src.summary_lines()))
+    problems = compare_stored_peaks(src) if src.peaks is not None else []
+    for p in problems:
+        print(f"peaks mismatch: {p}", file=sys.stderr)
+    if problems:
+        return 1
+    print("ok" + (": stored peaks match a fresh detection" if src.peaks is not None and "curve" in src.peak_settings
+                  else ""))
+    return 0
+
+
+def cmd_experiment_peaks(args) -> int:
+    from .compare.peaks import describe_criteria
+    from .experiment.source import detect_source_peaks, load_experiment, write_peaks
+
+    src = load_experiment(args.folder, peaks_file_required=False)
+    if "peaks" not in src.meta:
+        raise InputError(src.folder / "source.toml", "peaks", "missing",
+                         '[peaks] with file = "peaks.csv", curve = "<curve name>", how = "..."')
+    peaks = detect_source_peaks(src)
+    for name, attrs in peaks.attrs["criteria"].items():
+        print(f"{name}: {describe_criteria(attrs)}")
+    print(peaks.to_string(index=False))
+    if args.write:
+        print(f"written: {write_peaks(src, peaks)}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import bench
 
@@ -203,6 +259,59 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-history", action="store_true", help="do not record the figures in reports/history")
     s.add_argument("--strict", action="store_true", help="exit 1 when a metric regressed against its baseline")
     s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser(
+        "digitise", help="extract a curve from a plot image into an experiment CSV + source.toml stub + overlay PNG",
+        description="Pixel coordinates are (column, row) of pixel centres, origin top-left, as image editors "
+                    "show them. Calibrate each axis with two ticks: --x-cal COLUMN VALUE twice, --y-cal ROW "
+                    "VALUE twice. Then extract by --colour or give --points. See docs/experiment.md.")
+    s.add_argument("image", help="the plot image (PNG, JPEG, ...)")
+    s.add_argument("--x-cal", nargs=2, type=float, action="append", metavar=("COLUMN", "VALUE"),
+                   help="a time-axis reference: pixel column and its value (give it twice)")
+    s.add_argument("--y-cal", nargs=2, type=float, action="append", metavar=("ROW", "VALUE"),
+                   help="a value-axis reference: pixel row and its value (give it twice)")
+    s.add_argument("--x-log", action="store_true", help="the time axis is logarithmic")
+    s.add_argument("--y-log", action="store_true", help="the value axis is logarithmic")
+    s.add_argument("--colour", "--color", help="curve colour: '#1f77b4', 'r,g,b' or a name (red, tab:blue)")
+    s.add_argument("--tolerance", type=float, default=60.0, help="max RGB distance to the colour (0-441, default 60)")
+    s.add_argument("--pick", choices=("median", "centre", "ridge", "upper", "lower"), default="median",
+                   help="row per column: median of the matching pixels (default), centre of the stroke; for thick "
+                        "lines ridge (the stroke's centreline) or the upper/lower edge moved in by half the width")
+    s.add_argument("--line-width", type=float, help="line width in px for --pick upper/lower (default: measured)")
+    s.add_argument("--region", nargs=4, type=float, metavar=("X0", "Y0", "X1", "Y1"),
+                   help="search only this pixel box (e.g. the plot area)")
+    s.add_argument("--exclude", nargs=4, type=float, action="append", metavar=("X0", "Y0", "X1", "Y1"),
+                   help="ignore this pixel box, e.g. the legend (repeatable)")
+    s.add_argument("--link", type=int, default=3, help="join pieces closer than this many px (dashes; default 3)")
+    s.add_argument("--min-span", type=float, default=0.1,
+                   help="drop pieces spanning fewer columns than this fraction of the longest (default 0.1)")
+    s.add_argument("--no-extrema-correction", action="store_true",
+                   help="do not move peaks/troughs to the stroke edge -+ half the line width")
+    s.add_argument("--keep-occluded", action="store_true",
+                   help="keep columns where another curve or text touches the stroke (left out by default)")
+    s.add_argument("--points", help="manual pixel points instead of a colour: 'X,Y X,Y ...'")
+    s.add_argument("--points-file", help="manual pixel points, one X,Y per line")
+    s.add_argument("--probe", help="the case probe the curve measures (CSV column name), e.g. P1")
+    s.add_argument("--name", help="curve name / file stem (default: the image name)")
+    s.add_argument("--out", help="output folder (default: ./<image>-digitised)")
+    s.add_argument("--t-unit", default="s", help="unit of the time axis: s | ms (default s)")
+    s.add_argument("--p-unit", default="Pa", help="unit of the value axis: Pa | hPa | kPa | MPa | mbar | bar | psi | mmH2O")
+    s.add_argument("--time-offset", type=float, default=0.0,
+                   help="s added to t to put it on the simulation's time origin (written to source.toml)")
+    s.add_argument("--force", action="store_true", help="overwrite an existing curve CSV of this name")
+    s.add_argument("--list-colours", action="store_true", help="only list the image's most frequent colours")
+    s.set_defaults(func=cmd_digitise)
+
+    s = sub.add_parser("experiment", help="experiment sources: check a folder, (re)detect its impact peaks")
+    esub = s.add_subparsers(dest="experiment_command", metavar="SUBCOMMAND")
+    esub.required = True
+    e = esub.add_parser("check", help="load and validate a source folder; re-detect its peaks and compare")
+    e.add_argument("folder", help="folder holding source.toml")
+    e.set_defaults(func=cmd_experiment_check)
+    e = esub.add_parser("peaks", help="detect the impact peaks declared in [peaks] (print; --write stores them)")
+    e.add_argument("folder", help="folder holding source.toml")
+    e.add_argument("--write", action="store_true", help="write the peaks file named in [peaks]")
+    e.set_defaults(func=cmd_experiment_peaks)
 
     s = sub.add_parser("bench", help="benchmark a solver on a case (default: case1, 1 s simulated)")
     s.add_argument("solver")
