@@ -68,6 +68,34 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                   f"wall={wall:.2f}s steps/s={fig['steps_per_s'] or 0:.1f} "
                   f"elem-steps/s={(fig['element_steps_per_s'] or 0):.3g} "
                   f"projected {SIMULATED_TARGET_S:g}s: {proj:.1f}s peak RSS={fig['peak_rss_mb']} MB")
+    if end_time < case.run.end_time:
+        print(f"note: the projection scales the first {end_time:g} s; sloshing gets more violent later and the "
+              f"time step shrinks, so it is a lower bound (measure the whole case with --end-time "
+              f"{case.run.end_time:g})", file=sys.stderr)
+    full = _full_runs(case, solver_name)
+    for line in full:
+        print(line)
     if json_out:
-        json_out.write_text(json.dumps({"warmup_s": warmup, "figures": figures}, indent=2))
+        json_out.write_text(json.dumps({"warmup_s": warmup, "figures": figures, "full_runs": full}, indent=2))
     return 0
+
+
+def _full_runs(case, solver_name: str) -> list[str]:
+    """What complete runs of the whole case in the default run root took (measured, never projected)."""
+    from .results import find_runs
+
+    lines = []
+    try:
+        records = find_runs(None, case=case.name, solver=solver_name)
+    except WorkbenchError:
+        return lines
+    for rec in records:
+        m = rec.meta
+        simulated = float((m.get("case") or {}).get("end_time") or 0)
+        if not rec.complete or simulated < case.run.end_time:
+            continue
+        wall, steps = float(m.get("wall_time_s") or 0), int(m.get("steps") or 0)
+        lines.append(f"full run {rec.path}: {simulated:g} s simulated in {wall:.0f} s wall, {steps} steps "
+                     f"({steps / wall if wall else 0:.1f} steps/s), resolution {m.get('resolution')}, "
+                     f"commit {m.get('git_commit', '?')}")
+    return lines

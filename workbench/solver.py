@@ -68,6 +68,10 @@ class Solver:
                 raise InputError(None, f"--set {key}", f"solver {self.name} has no setting {key!r}",
                                  ", ".join(sorted(settings)) or "none")
             settings[key] = _coerce(self.name, key, value, settings[key])
+        res = settings.get("resolution")
+        if res is not None and not (isinstance(res, (int, float)) and 0 < res < min(case.tank.length, case.tank.height)):
+            raise InputError(None, "--resolution", f"{res!r} m is not a usable spacing for this tank",
+                             f"0 < resolution < {min(case.tank.length, case.tank.height):g} m")
         return settings
 
 
@@ -98,6 +102,10 @@ def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:
 #: solver name -> (module, class). Each issue that adds a solver adds its line here.
 _REGISTRY: dict[str, tuple[str, str]] = {
     "linear": ("workbench.linear", "LinearSolver"),
+    "mps": ("workbench.mps", "MPSSolver"),
+    "mps-traditional": ("workbench.mps", "MPSTraditionalSolver"),
+    "levelset": ("workbench.levelset", "LevelSetSolver"),
+    "openfoam": ("workbench.foam", "OpenFOAMSolver"),
 }
 
 

@@ -29,6 +29,10 @@ class PlanEntry:
 #: every solver the validation runs, in order; each solver issue adds its entry
 VALIDATION_PLAN: list[PlanEntry] = [
     PlanEntry("linear"),
+    PlanEntry("mps"),
+    PlanEntry("mps-traditional"),
+    PlanEntry("levelset"),
+    PlanEntry("openfoam"),
 ]
 
 

@@ -1,0 +1,119 @@
+"""The rendered dictionaries parse with OpenFOAM's own parser (foamDictionary) and carry the case's values.
+
+foamDictionary prints 6 significant digits, so values are compared to 5e-6 here; that the files
+hold them at full precision is checked in test_foam_render.py.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+
+import numpy as np
+import pytest
+
+from workbench.doctor import openfoam_env
+from workbench.foam.render import TABLE_FILE, render_case
+from workbench.foam.solver import OpenFOAMSolver
+from workbench.motion import TankMotion
+
+from test_foam_render import ROLL, SWAY, make_case
+
+pytestmark = pytest.mark.openfoam
+
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def entry(path, key: str) -> str:
+    r = subprocess.run(["foamDictionary", str(path), "-entry", key, "-value"], env=openfoam_env(),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, f"foamDictionary {path} -entry {key}: {r.stdout[-500:]} {r.stderr[-500:]}"
+    return r.stdout.strip()
+
+
+def numbers(text: str) -> np.ndarray:
+    return np.array([float(x) for x in NUMBER.findall(text)])
+
+
+def render(tmp_path, motion, **kw):
+    case = make_case(motion, **kw)
+    settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4})
+    return case, render_case(case, settings, tmp_path, processes=2)
+
+
+def check_common(case, rc, d):
+    # every rendered dictionary parses
+    for rel in ("system/controlDict", "system/fvSchemes", "system/fvSolution", "system/blockMeshDict",
+                "system/setFieldsDict", "system/decomposeParDict", "constant/transportProperties",
+                "constant/dynamicMeshDict", "constant/g", "0/U", "0/p_rgh", "0/alpha.water"):
+        assert entry(d / rel, "FoamFile/object") == rel.split("/")[1]
+    assert float(entry(d / "system/controlDict", "endTime")) == case.run.end_time
+    assert float(entry(d / "system/controlDict", "maxCo")) == 0.4
+    assert float(entry(d / "system/controlDict", "maxAlphaCo")) == 0.5
+    assert float(entry(d / "system/controlDict", "maxDeltaT")) == case.run.probe_interval
+    assert np.allclose(numbers(entry(d / "constant/g", "value")), [0, -case.gravity, 0])
+    assert float(entry(d / "constant/transportProperties", "water/rho")) == case.fluid.density
+    assert float(entry(d / "constant/transportProperties", "water/nu")) == case.fluid.kinematic_viscosity
+    assert float(entry(d / "constant/transportProperties", "air/rho")) == 1.0
+    assert float(entry(d / "constant/transportProperties", "air/nu")) == 1.48e-5
+    # the tank and its cells
+    verts = numbers(entry(d / "system/blockMeshDict", "vertices")).reshape(-1, 3)
+    assert np.allclose(verts[:, :2].max(axis=0), [case.tank.length, case.tank.height])
+    blocks = numbers(entry(d / "system/blockMeshDict", "blocks"))
+    assert list(blocks[8:11]) == [case.tank.length / 0.02, case.tank.height / 0.02, 1]
+    boundary = entry(d / "system/blockMeshDict", "boundary")
+    for side, kind in (("left", "wall"), ("right", "wall"), ("bottom", "wall"), ("top", "wall"),
+                       ("front", "empty"), ("back", "empty")):
+        assert re.search(rf"\b{side}\s*\{{\s*type\s+{kind}\s*;", boundary), (side, boundary)
+    # the water: a full-width box up to the depth
+    box = numbers(entry(d / "system/setFieldsDict", "regions"))
+    assert np.allclose(box[[0, 1, 3, 4]], [0, 0, case.tank.length, case.water.depth])
+    # probes: each case probe lies between its two wall faces, at the recorded weight
+    for wp, p in zip(rc.probes, case.probes):
+        pts = numbers(entry(d / "system/controlDict", f"functions/{wp.group}/probeLocations")).reshape(-1, 3)
+        f0, f1 = pts[wp.columns[0], :2], pts[wp.columns[1], :2]
+        assert np.allclose((1 - wp.weight) * f0 + wp.weight * f1, [p.x, p.y], atol=1e-12)
+        assert entry(d / "system/controlDict", f"functions/{wp.group}/patch") == p.wall
+        assert entry(d / "system/controlDict", f"functions/{wp.group}/type") == "patchProbes"
+    # the pressure reference sits in a cell centre just under the roof
+    ref = numbers(entry(d / "system/fvSolution", "PIMPLE/pRefPoint"))
+    assert ref[1] == pytest.approx(case.tank.height - 0.01)
+    # snapshot writes at the case's snapshot times
+    snap = float(entry(d / "system/controlDict", "functions/snapshot0/writeInterval"))
+    assert snap == case.run.snapshot_times[0]
+
+
+def test_sway_dictionaries(tmp_path):
+    case, rc = render(tmp_path, SWAY)
+    check_common(case, rc, tmp_path)
+    dm = tmp_path / "constant/dynamicMeshDict"
+    assert entry(dm, "dynamicFvMesh") == "dynamicMotionSolverFvMesh"
+    assert entry(dm, "motionSolver") == "solidBody"
+    assert entry(dm, "solidBodyMotionFunction") == "oscillatingLinearMotion"
+    assert np.allclose(numbers(entry(dm, "amplitude")), [SWAY["amplitude"], 0, 0], rtol=0, atol=0)
+    assert float(entry(dm, "omega")) == pytest.approx(2 * math.pi / SWAY["period"], rel=5e-6)
+    # fluid at rest relative to the tank: U(0) = (A omega, 0, 0)
+    u = numbers(entry(tmp_path / "0/U", "internalField"))
+    assert u == pytest.approx([SWAY["amplitude"] * 2 * math.pi / SWAY["period"], 0, 0], rel=5e-6)
+    assert int(entry(tmp_path / "system/decomposeParDict", "numberOfSubdomains")) == 2
+
+
+def test_roll_dictionaries_and_table(tmp_path):
+    case, rc = render(tmp_path, ROLL)
+    check_common(case, rc, tmp_path)
+    dm = tmp_path / "constant/dynamicMeshDict"
+    assert entry(dm, "solidBodyMotionFunction") == "tabulated6DoFMotion"
+    assert np.allclose(numbers(entry(dm, "CofG")), [*ROLL["pivot"], 0])
+    assert TABLE_FILE in entry(dm, "timeDataFileName")
+    # the table: (t ((x y z) (roll pitch yaw))) rows; yaw = the roll angle in degrees
+    lines = [ln for ln in (tmp_path / "constant" / TABLE_FILE).read_text().splitlines()
+             if ln.strip() and not ln.startswith("//")]
+    rows = numbers("\n".join(lines[2:])).reshape(-1, 7)
+    assert len(rows) == int(lines[0]) and lines[1] == "("
+    tm = TankMotion.from_case(case)
+    assert np.allclose(rows[:, 6], np.degrees(tm.angle(rows[:, 0])), rtol=0, atol=1e-12)
+    assert np.all(rows[:, 1:6] == 0.0)
+    assert rows[0, 0] < 0 and rows[-1, 0] > case.run.end_time
+    peak = np.abs(rows[:, 6]).max()
+    assert peak == pytest.approx(ROLL["amplitude"], rel=1e-4)

@@ -1,0 +1,216 @@
+"""MPS discrete operators on a regular lattice against analytic values, for both kernels.
+
+On a full square lattice the MPS models are exact for low-order fields: the gradient models
+Eqs. (3)-(4) return the gradient of a linear field, the Laplacian model Eq. (8) with lambda of
+Eq. (9) returns 2 D = 4 for phi = x^2 + y^2, the number density Eq. (7) is n0 and the surface
+vector Eq. (13) vanishes inside and equals |F|0 on a straight edge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.case import load_case
+from workbench.mps import operators as op
+from workbench.mps.kernels import KOSHIZUKA, NONSINGULAR, kernel_weight, lattice_constants
+from workbench.mps.neighbours import VerletLists
+from workbench.mps.particles import FLUID, WALL, DUMMY, build_particles
+from workbench.mps.scheme import PRESENT, TRADITIONAL, Fields, Parameters, surface_flags
+
+L0 = 0.01
+KERNELS = [pytest.param(KOSHIZUKA, id="kernel-eq5"), pytest.param(NONSINGULAR, id="kernel-eq6")]
+
+
+def lattice_block(m: int, l0: float = L0):
+    i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+    pos = np.column_stack([i.ravel(), j.ravel()]).astype(float) * l0
+    return np.ascontiguousarray(pos + 0.1)  # off the origin: no special coordinates
+
+
+def lists_for(pos, n_rows, re_n, re_lap):
+    lo, hi = pos.min(axis=0) - 1e-3, pos.max(axis=0) + 1e-3
+    v = VerletLists((lo[0], lo[1], hi[0], hi[1]), n_rows, n_rows, re_n, re_lap, 0.0)
+    v.update(pos)
+    return v
+
+
+def interior(pos, l0, margin):
+    lo, hi = pos.min(axis=0) + margin * l0, pos.max(axis=0) - margin * l0
+    return np.flatnonzero(np.all((pos >= lo - 1e-12) & (pos <= hi + 1e-12), axis=1))
+
+
+def test_kernel_values():
+    re = 2.1
+    r = np.array([0.0, 1.0, 2.0, 2.1, 3.0])
+    eq6 = kernel_weight(r, re, NONSINGULAR)
+    assert eq6[0] == pytest.approx(1 / 0.15 - 1)  # finite at r = 0
+    assert eq6[1] == pytest.approx(re / (0.85 + 0.15 * re) - 1)
+    assert eq6[3] == 0.0 and eq6[4] == 0.0
+    eq5 = kernel_weight(r[1:], re, KOSHIZUKA)
+    assert eq5[0] == pytest.approx(re - 1) and eq5[1] == pytest.approx(re / 2 - 1)
+    assert eq5[2] == 0.0
+    # Eq. (6) has the shape of Eq. (5) (decreasing, zero at re) but no singularity
+    rr = np.linspace(0, re, 50)
+    assert np.all(np.diff(kernel_weight(rr, re, NONSINGULAR)) < 0)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_lattice_constants_match_a_direct_sum(kernel):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(15)
+    centre = int(np.argmin(np.hypot(*(pos - pos.mean(axis=0)).T)))
+    r = np.hypot(*(pos - pos[centre]).T)
+    r = r[r > 0]
+    assert lat.n0 == pytest.approx(kernel_weight(r, 2.1 * L0, kernel).sum(), rel=1e-12)
+    w = kernel_weight(r, 4.0 * L0, kernel)
+    assert lat.lam == pytest.approx((w * r**2).sum() / w.sum(), rel=1e-12)  # Eq. (9)
+    # lambda is a mean square distance inside re_lap: between l0^2 and re_lap^2
+    assert L0**2 < lat.lam < (4.0 * L0) ** 2
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_number_density_is_n0_inside_a_lattice(kernel):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(14)
+    v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
+    n = np.zeros(len(pos))
+    op.number_density(pos, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, n)
+    inner = interior(pos, L0, 3)
+    np.testing.assert_allclose(n[inner], lat.n0, rtol=1e-12)
+    corner = int(np.argmin(pos.sum(axis=1)))
+    assert n[corner] < 0.5 * lat.n0  # a quarter of the neighbourhood is missing there
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("form", ["eq3", "eq4"])
+def test_gradient_of_a_linear_field_is_exact(kernel, form):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(14)
+    kind = np.full(len(pos), FLUID, np.int8)
+    phi = 3.0 + 120.0 * pos[:, 0] - 45.0 * pos[:, 1]
+    v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
+    g = np.zeros((len(pos), 2))
+    if form == "eq3":
+        op.gradient_difference(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, lat.n0,
+                               False, True, g)
+    else:
+        op.gradient_conservative(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, lat.n0,
+                                 True, g)
+    inner = interior(pos, L0, 3)
+    np.testing.assert_allclose(g[inner], np.tile([120.0, -45.0], (len(inner), 1)), rtol=1e-9, atol=1e-9)
+
+
+def test_conservative_gradient_of_a_constant_vanishes_inside_and_pushes_outward_at_an_edge():
+    kernel = NONSINGULAR
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(12)
+    kind = np.full(len(pos), FLUID, np.int8)
+    v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
+    g = np.zeros((len(pos), 2))
+    op.gradient_conservative(pos, np.full(len(pos), 1000.0), kind, v.short_start, v.short_nbr, len(pos),
+                             lat.re_n, kernel, lat.n0, True, g)
+    inner = interior(pos, L0, 3)
+    np.testing.assert_allclose(g[inner], 0.0, atol=1e-8)
+    top_middle = int(np.argmin(np.hypot(pos[:, 0] - pos[:, 0].mean(), pos[:, 1] - pos[:, 1].max())))
+    assert g[top_middle, 1] < 0.0  # -grad p / rho points up: out of the block (Eq. (4) is repulsive)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_laplacian_of_a_quadratic_field_is_exact(kernel):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(16)
+    kind = np.full(len(pos), FLUID, np.int8)
+    x, y = pos[:, 0], pos[:, 1]
+    v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
+    lap = np.zeros(len(pos))
+    op.laplacian_of_scalar(pos, x**2 + y**2, kind, v.long_start, v.long_nbr, len(pos), lat.re_lap, kernel,
+                           lat.laplacian_coefficient, lap)
+    inner = interior(pos, L0, 5)
+    np.testing.assert_allclose(lap[inner], 4.0, rtol=1e-9)
+    # the vector form (viscous term) on u = (x^2, 3 y^2): lap u = (2, 6)
+    field = np.column_stack([x**2, 3 * y**2])
+    lapv = np.zeros((len(pos), 2))
+    op.laplacian_of_vector(pos, field, v.long_start, v.long_nbr, len(pos), lat.re_lap, kernel,
+                           lat.laplacian_coefficient, lapv)
+    np.testing.assert_allclose(lapv[inner], np.tile([2.0, 6.0], (len(inner), 1)), rtol=1e-9)
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_surface_vector_vanishes_inside_and_is_f0_on_a_straight_edge(kernel):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    pos = lattice_block(14)
+    v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
+    f = np.zeros(len(pos))
+    op.surface_vector_norm(pos, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, lat.n0, f)
+    inner = interior(pos, L0, 3)
+    np.testing.assert_allclose(f[inner], 0.0, atol=1e-12)
+    top = np.flatnonzero((np.abs(pos[:, 1] - pos[:, 1].max()) < 1e-12)
+                         & (pos[:, 0] > pos[:, 0].min() + 2.5 * L0) & (pos[:, 0] < pos[:, 0].max() - 2.5 * L0))
+    np.testing.assert_allclose(f[top], lat.f0, rtol=1e-12)
+
+
+def _surface_flags(pos, kind, n_rows, scheme, kernel, n_fluid=None):
+    lat = lattice_constants(L0, 2.1, 4.0, kernel)
+    v = lists_for(pos, n_rows, lat.re_n, lat.re_lap)
+    n = np.zeros(n_rows)
+    op.number_density(pos, v.short_start, v.short_nbr, n_rows, lat.re_n, kernel, n)
+    prm = Parameters(lattice=lat, kernel=kernel, rho=1000.0, gamma=0.01, density_relaxation=1.0, beta=0.97,
+                     alpha=0.9, surface_low=0.8, surface_high=0.97, gradient_min_reference=False,
+                     dummy_in_gradient=True)
+    fields = Fields(pos, np.zeros_like(pos), kind, n_fluid or n_rows, n_rows, v.short_start, v.short_nbr, n, n)
+    return surface_flags(scheme, fields, prm)
+
+
+@pytest.mark.parametrize("scheme", [PRESENT, TRADITIONAL], ids=["present", "traditional"])
+def test_surface_detection_on_a_block_flags_the_outer_layer_only(scheme):
+    pos = lattice_block(12)
+    kind = np.full(len(pos), FLUID, np.int8)
+    flags = _surface_flags(pos, kind, len(pos), scheme, scheme.kernel_code)
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    outer = np.any((np.abs(pos - lo) < 1e-12) | (np.abs(pos - hi) < 1e-12), axis=1)
+    assert flags[outer].all()
+    assert not flags[~outer].any()
+
+
+@pytest.mark.parametrize("scheme", [PRESENT, TRADITIONAL], ids=["present", "traditional"])
+def test_surface_detection_in_a_filled_tank_flags_the_top_row_and_dry_walls(scheme):
+    case = load_case("case1")
+    P = build_particles(case, L0)
+    flags = _surface_flags(P.pos, P.kind, P.n_rows, scheme, scheme.kernel_code, P.n_fluid)
+    fluid_y = P.pos[: P.n_fluid, 1]
+    top = np.abs(fluid_y - fluid_y.max()) < 1e-9
+    assert flags[: P.n_fluid][top].all() and not flags[: P.n_fluid][~top].any()
+    wall = P.pos[P.n_fluid:P.n_rows]
+    wet = wall[:, 1] <= fluid_y.max() - 1e-9
+    assert not flags[P.n_fluid:][wet].any()  # walls below the water take part in the PPE
+    high = wall[:, 1] > fluid_y.max() + 1.5 * L0
+    assert flags[P.n_fluid:][high].all()  # dry walls: p = 0
+
+
+def test_case1_particle_counts_match_the_paper_at_6_mm():
+    P = build_particles(load_case("case1"), 0.006)
+    assert P.n_fluid == 3980 and P.n == 5804  # the paper: 3 980 fluid, 5 804 in all
+    assert (P.kind == WALL).sum() == 600 and (P.kind == DUMMY).sum() == 1224
+    # the fluid fills the layer: 20 rows up to the still level, one l0 off every wall
+    fy = P.pos[: P.n_fluid, 1]
+    assert fy.min() == pytest.approx(0.006) and fy.max() == pytest.approx(0.12)
+
+
+def test_ppe_matrix_is_symmetric_with_dirichlet_rows_for_surface_particles():
+    import scipy.sparse as sp
+
+    kernel = NONSINGULAR
+    case = load_case("case1")
+    P = build_particles(case, 0.02)
+    P_lat = lattice_constants(0.02, 2.1, 4.0, kernel)
+    v = VerletLists((-0.1, -0.1, 1.3, 0.7), P.n_rows, P.n_fluid, P_lat.re_n, P_lat.re_lap, 0.0)
+    v.update(P.pos)
+    surface = np.zeros(P.n_rows, np.bool_)
+    surface[: P.n_fluid] = P.pos[: P.n_fluid, 1] > 0.11
+    ip, ix, d = op.ppe_matrix(P.pos, P.kind, surface, v.long_start, v.long_nbr, P.n_rows, P_lat.re_lap, kernel,
+                              P_lat.laplacian_coefficient, 0.0, 7.0)
+    A = sp.csr_matrix((d, ix, ip), shape=(P.n_rows, P.n_rows))
+    assert abs(A - A.T).max() < 1e-9 * abs(A).max()
+    s = np.flatnonzero(surface)
+    assert np.allclose(A[s].toarray()[np.arange(len(s)), s], 7.0) and A[s].nnz == len(s)
