@@ -118,3 +118,29 @@ def test_report_says_what_it_compares_and_tracks_history(synthetic_runs, runs_ro
     assert any("mean_abs_peak_error_pct" in r for r in check_baseline(worse, base))
     write_baseline(worse, base)
     assert check_baseline(metrics, base) == []
+
+
+def test_a_failed_run_with_samples_is_shown_as_incomplete_and_not_tracked(tmp_path):
+    """A run that crashed late still has real samples: the comparison uses them, labels the run
+    INCOMPLETE with its stop time, and the metrics history leaves it out."""
+    import shutil
+
+    from workbench.compare.case_compare import latest_runs, run_status
+    from workbench.history import metric_rows
+
+    case = load_case("case1").with_end_time(1.0)
+    root = tmp_path / "runs"
+    done = runner.run_case(case, "linear", runs_root=root, show_progress=False).record
+    # the same samples as a second solver's run that failed at 0.9 s
+    failed = done.path.parent / "lineartwin-0"
+    shutil.copytree(done.path, failed)
+    meta = json.loads((failed / "meta.json").read_text())
+    meta.update(solver="lineartwin", status="failed", failed_time=0.9, error="interFoam failed: killed")
+    (failed / "meta.json").write_text(json.dumps(meta))
+    runs = latest_runs(case, root)
+    assert set(runs) == {"linear", "lineartwin"}
+    assert run_status(runs["linear"]) == "complete"
+    assert run_status(runs["lineartwin"]).startswith("INCOMPLETE (stopped at t = 0.9 s)")
+    assert set(latest_runs(case, root, include_incomplete=False)) == {"linear"}
+    metrics = compare_case(case, runs).to_json()
+    assert {r["solver"] for r in metric_rows(metrics)} <= {"linear"}

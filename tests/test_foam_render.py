@@ -245,3 +245,27 @@ def test_settings_are_checked():
     assert s["resolution"] == 0.005 and solver.resolve_settings(case, {}, "quick")["resolution"] == 0.01
     assert len(s["template_sha256"]) == 64
     assert [label for label, _ in solver.bench_settings(case)] == ["serial", "parallel"]
+
+
+def test_interfoam_log_detects_a_collapsed_time_step():
+    """A time step that keeps shrinking against a fixed Courant number (seen on spheric10 at 10 mm,
+    t = 2.29 s: dt 1e-5 -> 1e-50 s at Co = 0.51) ends the run instead of hanging it; ordinary small
+    steps, or a dip that recovers, do not."""
+    from workbench.foam.execute import InterFoamLog
+
+    def feed(log, dts):
+        log("Starting time loop")
+        t = 0.0
+        for dt in dts:
+            log("Courant Number mean: 0.004 max: 0.51")
+            log(f"deltaT = {dt!r}")
+            t += dt
+            log(f"Time = {t!r}")
+
+    healthy = InterFoamLog(max_delta_t=1e-3)
+    feed(healthy, [1e-4] * 100 + [1e-10] * 20 + [1e-4] * 100)
+    assert healthy.stalled() is None and healthy.steps == 220
+    collapsed = InterFoamLog(max_delta_t=1e-3)
+    feed(collapsed, [1e-4 * 0.5 ** k for k in range(200)])
+    why = collapsed.stalled()
+    assert why is not None and "collapsed" in why and "max_courant" in why

@@ -106,3 +106,39 @@ def test_case1_ten_seconds_keeps_its_water(tmp_path):
     rho_g = case.fluid.density * case.gravity
     assert 0.3 * rho_g * 0.10 < probes["P1"].median() < 3.0 * rho_g * 0.10
     json.dumps(meta["details"])  # the details are plain JSON
+
+
+def test_small_enclosed_air_pockets_are_filled_and_the_ullage_is_not(tmp_path):
+    """A trapped 1-cell bubble is filled (its area on record); a 5x5 pocket and the ullage stay air."""
+    from workbench.levelset.solver import LevelSetRun, LevelSetSolver
+    from workbench.results import RunDirectory
+
+    class Quiet:
+        def message(self, m):
+            pass
+
+        def update(self, t, m):
+            pass
+
+    case = load_case("case1")
+    solver = LevelSetSolver()
+    settings = solver.resolve_settings(case, {}, profile="quick")
+    run = LevelSetRun(case, settings, RunDirectory(tmp_path, case), Quiet())
+    phi = run.state.phi
+    h = run.h
+    water = phi > 0
+    phi[5, 2] = -0.3 * h  # a one-cell bubble in the water layer (rows 0..5 are water at 20 mm cells)
+    phi[20:25, 0:5] = -0.5 * h  # a 25-cell pocket against the bottom: bigger than the limit
+    assert settings["air_pocket_fill_cells"] == 4
+    run.fill_air_pockets(settings["air_pocket_fill_cells"])
+    assert phi[5, 2] == pytest.approx(0.5 * h)
+    assert (phi[20:25, 0:5] < 0).all()
+    assert ((phi > 0) == (water & ~_box(phi.shape, 20, 25, 0, 5))).all()
+    assert run.pockets_filled == 1
+    assert run.pocket_area_filled > 0
+
+
+def _box(shape, i0, i1, j0, j1):
+    out = np.zeros(shape, dtype=bool)
+    out[i0:i1, j0:j1] = True
+    return out

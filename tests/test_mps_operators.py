@@ -214,3 +214,34 @@ def test_ppe_matrix_is_symmetric_with_dirichlet_rows_for_surface_particles():
     assert abs(A - A.T).max() < 1e-9 * abs(A).max()
     s = np.flatnonzero(surface)
     assert np.allclose(A[s].toarray()[np.arange(len(s)), s], 7.0) and A[s].nnz == len(s)
+
+
+def test_smooth_walls_push_only_along_the_wall_normal():
+    """With smooth walls a fluid particle over the bottom wall lattice, under a uniform pressure, feels
+    no tangential push from the wall and dummy particles wherever it sits along the wall (without
+    them the lattice is a corrugation); the normal push is unchanged; the axes are right."""
+    case = load_case("case1")
+    P = build_particles(case, L0, 1, 2)
+    axes = op.smooth_wall_axes(P.pos, P.kind, case.tank.length, case.tank.height, 1e-6 * L0)
+    solid = P.kind != FLUID
+    bottom = solid & (P.pos[:, 1] < 1e-9) & (P.pos[:, 0] > 1e-9) & (P.pos[:, 0] < 1.2 - 1e-9)
+    left = solid & (P.pos[:, 0] < 1e-9) & (P.pos[:, 1] > 1e-9) & (P.pos[:, 1] < 0.6 - 1e-9)
+    assert np.all(axes[bottom] == 2) and np.all(axes[left] == 1) and np.all(axes[P.kind == FLUID] == 0)
+    assert np.count_nonzero(solid & (axes == 0)) == 4 * 9  # the 3 x 3 corner blocks
+    walls = P.pos[solid]
+    lat = lattice_constants(L0, 2.1, 4.0, NONSINGULAR)
+    for shift in (0.0, 0.25, 0.5):
+        pos = np.ascontiguousarray(np.vstack([[0.6 + shift * L0, 0.9 * L0], walls]))
+        kind = np.concatenate([[FLUID], P.kind[solid]]).astype(np.int8)
+        ax = np.concatenate([[0], axes[solid]]).astype(np.int8)
+        v = lists_for(pos, 1, lat.re_n, lat.re_lap)
+        p = np.full(len(pos), 1000.0)
+        rough, smooth = np.zeros((1, 2)), np.zeros((1, 2))
+        op.gradient_conservative(pos, p, kind, v.short_start, v.short_nbr, 1, lat.re_n, NONSINGULAR, lat.n0,
+                                 True, rough)
+        op.gradient_conservative(pos, p, kind, v.short_start, v.short_nbr, 1, lat.re_n, NONSINGULAR, lat.n0,
+                                 True, smooth, ax)
+        assert smooth[0, 0] == pytest.approx(0.0, abs=1e-9 * abs(smooth[0, 1]))
+        assert smooth[0, 1] == pytest.approx(rough[0, 1])
+        if shift == 0.25:
+            assert abs(rough[0, 0]) > 0.02 * abs(rough[0, 1])  # the corrugation (3.8 %) that smooth walls remove

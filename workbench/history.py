@@ -33,10 +33,16 @@ TRACKED = {
 
 
 def metric_rows(metrics: dict[str, Any]) -> list[dict[str, Any]]:
-    """Flatten one case's metrics.json into (case, probe, solver, metric, value) rows."""
+    """Flatten one case's metrics.json into (case, probe, solver, metric, value) rows.
+
+    Only complete runs are tracked: an incomplete run (shown in the report) is not a figure to
+    compare commits by."""
     rows = []
+    runs = metrics.get("runs", {})
     for probe, pm in metrics["probes"].items():
         for solver, sm in pm["solvers"].items():
+            if runs.get(solver, {}).get("status", "complete") != "complete":
+                continue
             for metric in TRACKED:
                 value = sm["summary"].get(metric)
                 if value is not None:

@@ -74,14 +74,40 @@ class ProbeComparison:
     summary: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def latest_runs(case: Case, runs_root: Path | None = None) -> dict[str, RunRecord]:
-    """The newest complete run of each solver whose case content matches ``case`` exactly."""
+def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: bool = True) -> dict[str, RunRecord]:
+    """The newest complete run of each solver whose case content matches ``case`` exactly.
+
+    A solver with no complete run is represented by its newest failed run that wrote probe samples
+    (``include_incomplete``): the samples it reached are real, and the report marks the run
+    INCOMPLETE with its failure time and error, so a crash late in a long run is not invisible."""
     found: dict[str, RunRecord] = {}
-    for rec in find_runs(runs_root, case=case.name):
+    partial: dict[str, RunRecord] = {}
+    for rec in find_runs(runs_root, case=case.name, complete_only=False):
         if rec.meta.get("case", {}).get("content_hash") != case.content_hash():
             continue
-        found.setdefault(rec.solver, rec)
+        if rec.complete:
+            found.setdefault(rec.solver, rec)
+        elif include_incomplete and rec.status == "failed" and _has_samples(rec):
+            partial.setdefault(rec.solver, rec)
+    for solver, rec in partial.items():
+        found.setdefault(solver, rec)
     return {s: found[s] for s in sorted(found, key=_solver_rank)}
+
+
+def _has_samples(rec: RunRecord) -> bool:
+    try:
+        return len(rec.probes()) > 1
+    except (FileNotFoundError, ValueError, KeyError):
+        return False
+
+
+def run_status(rec: RunRecord) -> str:
+    """'complete', or 'INCOMPLETE: ...' with how far a failed run got and why it stopped."""
+    if rec.complete:
+        return "complete"
+    reached = rec.meta.get("failed_time")
+    where = f"stopped at t = {reached:g} s" if isinstance(reached, (int, float)) else "stopped early"
+    return f"INCOMPLETE ({where}): {rec.meta.get('error') or rec.status}"
 
 
 def _solver_rank(name: str) -> int:
@@ -138,6 +164,9 @@ def _reference_impacts(ref: Signal, experiment, probe: str) -> tuple[pd.DataFram
     return detected[["impact", "t", "p"]], describe_criteria(attrs), half_window
 
 
+MATCH_COLUMNS = ["impact", "t_ref", "p_ref", "t", "p", "peak_ratio", "peak_error_pct", "timing_error_ms"]
+
+
 def _match_impacts(ref_impacts: pd.DataFrame, sig: Signal, half_window: float) -> pd.DataFrame:
     rows = []
     for _, r in ref_impacts.iterrows():
@@ -158,7 +187,7 @@ def _match_impacts(ref_impacts: pd.DataFrame, sig: Signal, half_window: float) -
         rows.append({"impact": int(r.impact), "t_ref": float(r.t), "p_ref": float(r.p), "t": float(sig.t[i]),
                      "p": float(sig.p[i]), "peak_ratio": float(ratio), "peak_error_pct": float(100 * (ratio - 1)),
                      "timing_error_ms": float(1000 * (sig.t[i] - r.t))})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=MATCH_COLUMNS)  # the columns even when there is no impact
 
 
 def _summary(matched: pd.DataFrame, sig: Signal, ref: Signal, raw: Signal) -> dict[str, Any]:
@@ -218,7 +247,7 @@ class CaseComparison:
             "content_hash": self.case.content_hash(),
             "experiment": None if exp is None else {"folder": str(exp.folder), "citation": exp.citation},
             "experiment_note": self.case.experiment.note,
-            "runs": {s: {"run_dir": str(r.path), "resolution": r.meta.get("resolution"),
+            "runs": {s: {"run_dir": str(r.path), "status": run_status(r), "resolution": r.meta.get("resolution"),
                          "counts": r.meta.get("counts"), "steps": r.meta.get("steps"),
                          "wall_time_s": r.meta.get("wall_time_s"), "git_commit": r.meta.get("git_commit"),
                          "settings": r.meta.get("settings")} for s, r in self.runs.items()},

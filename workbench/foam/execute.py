@@ -121,8 +121,12 @@ class FoamCommand:
         self.log = self.case_dir / f"log.{self.name}"
 
     def run(self, on_line: Callable[[str], None] | None = None, failure_time: Callable[[], float | None] = None,
-            failure_step: Callable[[], int | None] = None) -> float:
-        """Run to the end; returns the wall time. Raises SolverFailure on any failure."""
+            failure_step: Callable[[], int | None] = None,
+            abort_reason: Callable[[], str | None] | None = None) -> float:
+        """Run to the end; returns the wall time. Raises SolverFailure on any failure.
+
+        ``abort_reason`` is asked after each batch of log lines; a non-empty answer ends the command
+        as failed with that reason (e.g. a collapsed time step that would otherwise never finish)."""
         t0 = time.perf_counter()
         with open(self.log, "w", encoding="utf-8") as out:
             out.write(f"// workbench: {' '.join(self.argv)}\n")
@@ -134,6 +138,7 @@ class FoamCommand:
                 raise SolverFailure(f"{self.name} could not be started: {err}") from None
         fatal = None
         timed_out = False
+        aborted = None
         try:
             with open(self.log, "r", encoding="utf-8", errors="replace") as follow:
                 pending = ""
@@ -152,6 +157,10 @@ class FoamCommand:
                         if pending and on_line is not None:
                             on_line(pending)
                         break
+                    aborted = abort_reason() if abort_reason is not None else None
+                    if aborted:
+                        self._kill(proc)
+                        break
                     if self.timeout and time.perf_counter() - t0 > self.timeout:
                         timed_out = True
                         self._kill(proc)
@@ -162,10 +171,12 @@ class FoamCommand:
             raise
         wall = time.perf_counter() - t0
         code = proc.wait()
-        if timed_out or code != 0 or fatal is not None:
+        if aborted or timed_out or code != 0 or fatal is not None:
             text = self.log.read_text(encoding="utf-8", errors="replace")
             tail = failure_tail(text)
-            if timed_out:
+            if aborted:
+                why = aborted
+            elif timed_out:
                 why = f"timed out after {self.timeout:g} s (setting timeout)"
             else:
                 why = fatal_summary(text, self.case_dir) or _exit_reason(code)
@@ -198,8 +209,16 @@ class InterFoamLog:
     _dt = re.compile(r"^deltaT = ([-+0-9.eE]+)")
     _co = re.compile(r"^Courant Number mean: \S+ max: ([-+0-9.eE]+)")
 
-    def __init__(self, progress=None):
+    #: a run whose time step stays below this fraction of max_delta_t for STALL_STEPS steps has
+    #: collapsed: interFoam keeps halving dt against a Courant number that no longer depends on dt
+    #: (seen on violent roll impacts), and would never reach the end time
+    STALL_FRACTION = 1.0e-6
+    STALL_STEPS = 50
+
+    def __init__(self, progress=None, max_delta_t: float | None = None):
         self.progress = progress
+        self.max_delta_t = max_delta_t
+        self.small_steps = 0
         self.time = 0.0
         self.steps = 0
         self.delta_t = float("nan")
@@ -221,11 +240,24 @@ class InterFoamLog:
         m = self._dt.match(line)
         if m:
             self.delta_t = float(m.group(1))
+            if self.max_delta_t and self.delta_t < self.STALL_FRACTION * self.max_delta_t:
+                self.small_steps += 1
+            else:
+                self.small_steps = 0
             return
         m = self._co.match(line)
         if m:
             self.courant = float(m.group(1))
             self.max_courant = max(self.max_courant, self.courant)
+
+
+    def stalled(self) -> str | None:
+        """Why the run cannot finish, or None."""
+        if self.small_steps >= self.STALL_STEPS:
+            return (f"time step collapsed to {self.delta_t:.3g} s at t = {self.time:.6g} s (below "
+                    f"{self.STALL_FRACTION:g} x max_delta_t for {self.small_steps} steps, Courant number "
+                    f"{self.courant:.3g}); try a finer resolution or a smaller max_courant")
+        return None
 
 
 def _exit_reason(code: int) -> str:

@@ -120,11 +120,11 @@ class OpenFOAMSolver(Solver):
         else:
             argv = ["interFoam"]
 
-        log = InterFoamLog(progress)
+        log = InterFoamLog(progress, max_delta_t=settings["max_delta_t"])
         solve = FoamCommand(path, argv, name="interFoam", timeout=settings["timeout"])
         try:
             phases["interFoam"] = solve.run(on_line=log, failure_time=lambda: log.time,
-                                            failure_step=lambda: log.steps)
+                                            failure_step=lambda: log.steps, abort_reason=log.stalled)
         except SolverFailure:
             _push_probes(rc, case, motion, run_dir, quiet=True)  # keep the samples reached
             raise

@@ -317,7 +317,10 @@ class PressureSolver:
         n_grid = self.nx * self.ny
         g = embed_in_grid(indptr, indices, data, cells, n_grid, 2.0 / self.dx**2 + 2.0 / self.dy**2)
         A = sp.csr_matrix((g[2], g[1], g[0]), shape=(n_grid, n_grid))
-        ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_levels=2, max_coarse=10)
+        # 'local' (Gershgorin) weighting of the Jacobi prolongation smoother: no spectral-radius
+        # estimate, which made a rebuild cost ~0.6 s (55x the rest of it) on 240 x 120
+        ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_levels=2, max_coarse=10,
+                                               smooth=("jacobi", {"weighting": "local"}))
         P = ml.levels[0].P.tocsr()
         P.sort_indices()
         self.prolongator = (P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data.astype(float))

@@ -16,7 +16,8 @@ The method of SURF in Zhang, Wan & Hino (2014), §1.5-1.7, on a Cartesian grid:
 5. **Level set** (:mod:`.interface`). phi (signed distance, positive in water) is carried by the
    cut-off transport Eq. (18) with C(phi) Eq. (19) in the band |phi| <= gamma2 (Eq. (17)), WENO5 +
    TVD-RK3, then re-initialized by Eq. (23) with the smoothed sign Eq. (22) for ``reinit_steps``
-   pseudo-time steps.
+   pseudo-time steps. Air pockets enclosed by water of at most ``air_pocket_fill_cells`` cells are
+   filled (single phase: nothing holds a trapped bubble up, and its collapse makes spurious jets).
 6. **Records.** Water area every step (``area.csv``), probe pressures extrapolated to the wall
    (:mod:`.probes`), snapshots of phi (VTU) and of the phi = 0 contour (shared surface format).
 
@@ -33,6 +34,7 @@ import time
 import meshio
 import numpy as np
 import pandas as pd
+from scipy import ndimage
 
 from ..case import Case
 from ..errors import InputError, SolverFailure
@@ -49,6 +51,15 @@ from .probes import WallProbes
 AREA_CORRECTIONS = ("none", "global")
 #: a velocity this many times sqrt(g * tank height) means the run has blown up
 BLOWUP_FACTOR = 50.0
+
+
+def _per_second(cumulative: list) -> list:
+    """Increments of a cumulative record taken at every whole simulated second."""
+    out, last = [], 0
+    for c in cumulative:
+        out.append(round(c - last, 3) if isinstance(c, float) else c - last)
+        last = c
+    return out
 
 
 class LevelSetState:
@@ -79,6 +90,7 @@ class LevelSetSolver(Solver):
         "reinit_cfl": "pseudo-time step of Eq. (23) as a fraction of the cell size",
         "reinit_subcell_fix": "Russo & Smereka (2000) sub-cell fix next to the surface in Eq. (23) (keeps the surface in place)",
         "area_correction": "global | none: after each step shift phi uniformly so that the water area is the initial one (the area added is recorded)",
+        "air_pocket_fill_cells": "air pockets enclosed by water (and walls) of at most this many cells are filled with water (0 = never); a single-phase model cannot hold a trapped bubble up, its collapse at p = 0 gives spurious jets",
         "theta_min": "smallest sub-cell surface fraction theta in the ghost-fluid Poisson matrix",
         "pressure_rtol": "relative residual tolerance of the pressure CG",
         "amg_rebuild_after": "rebuild the AMG hierarchy when the CG iterations beyond the count right after the last rebuild add up to this",
@@ -100,9 +112,10 @@ class LevelSetSolver(Solver):
             "reinit_cfl": 0.5,
             "reinit_subcell_fix": True,
             "area_correction": "global",
+            "air_pocket_fill_cells": 4,
             "theta_min": 1e-3,
             "pressure_rtol": 1e-8,
-            "amg_rebuild_after": 60,
+            "amg_rebuild_after": 20,
         }
 
     def check_settings(self, case: Case, s: dict) -> None:
@@ -127,6 +140,8 @@ class LevelSetSolver(Solver):
             bad("reinit_cfl", f"{s['reinit_cfl']!r}", "0 < reinit_cfl <= 0.7")
         if s["area_correction"] not in AREA_CORRECTIONS:
             bad("area_correction", f"unknown value {s['area_correction']!r}", " | ".join(AREA_CORRECTIONS))
+        if s["air_pocket_fill_cells"] < 0:
+            bad("air_pocket_fill_cells", f"{s['air_pocket_fill_cells']!r}", "an integer >= 0")
         if not 0 < s["theta_min"] < 0.5:
             bad("theta_min", f"{s['theta_min']!r}", "0 < theta_min < 0.5")
         if not 0 < s["pressure_rtol"] < 1e-2:
@@ -175,6 +190,10 @@ class LevelSetRun:
         self.dts: list[float] = []
         self.max_div = 0.0
         self.max_speed = 0.0
+        self.max_speed_at: dict = {}
+        self.pockets_filled = 0
+        self.pocket_area_filled = 0.0  # m^2
+        self.second_marks: list[tuple[int, float, int]] = []  # (whole simulated second, wall s, steps)
 
     # ---- one step ----------------------------------------------------------------------------
 
@@ -227,6 +246,8 @@ class LevelSetRun:
                          g.dx, g.dy, self.gamma1, self.gamma2)
         reinitialize(st.phi, tube, s["reinit_steps"], s["reinit_cfl"] * self.h, self.h, g.dx, g.dy,
                      self.gamma2, s["reinit_subcell_fix"])
+        if s["air_pocket_fill_cells"] > 0:
+            self.fill_air_pockets(s["air_pocket_fill_cells"])
         if s["area_correction"] == "global":
             before = water_area(st.phi, g.dx, g.dy)
             c = area_correction_shift(st.phi, self.area0, g.dx, g.dy, before)
@@ -235,6 +256,33 @@ class LevelSetRun:
             self.total_shift += c
             self.max_abs_shift = max(self.max_abs_shift, abs(c))
         return its
+
+    def fill_air_pockets(self, max_cells: int) -> None:
+        """Fill the small air pockets enclosed by water: air components (4-connected, phi <= 0) other
+        than the largest (the ullage) with at most ``max_cells`` cells get phi = h / 2.
+
+        With p = 0 in all air, nothing holds a trapped bubble up: it collapses, and its last cell
+        closes with a ghost-fluid pressure jump over a sub-cell distance, a spurious jet of 2-4 times
+        the flow speed on the faces around it (8.5 m/s beside a 1-cell pocket in case1 at 6.07 s, the
+        flow there at 2 m/s) that throttles the time step. The area filled is on record.
+        """
+        phi, g = self.state.phi, self.grid
+        air = phi <= 0.0
+        labels, n = ndimage.label(air)
+        if n < 2:
+            return
+        sizes = np.bincount(labels.ravel(), minlength=n + 1)
+        sizes[0] = 0
+        small = sizes <= max_cells
+        small[int(np.argmax(sizes))] = False
+        small[0] = False
+        if not small.any():
+            return
+        cells = small[labels]
+        before = water_area(phi, g.dx, g.dy)
+        phi[cells] = 0.5 * self.h
+        self.pockets_filled += int(small.sum())
+        self.pocket_area_filled += water_area(phi, g.dx, g.dy) - before
 
     # ---- records -------------------------------------------------------------------------------
 
@@ -276,7 +324,26 @@ class LevelSetRun:
             raise SolverFailure(f"velocity {speed:.3g} m/s exceeds {limit:.3g} m/s: the run blew up", time=t, step=step)
         if abs(area / self.area0 - 1.0) > 0.5:
             raise SolverFailure(f"water area changed by {100 * (area / self.area0 - 1):+.1f} %", time=t, step=step)
-        self.max_speed = max(self.max_speed, speed)
+        if speed > self.max_speed:
+            self.max_speed = speed
+            self.max_speed_at = self._fastest_face(t)
+
+    def _fastest_face(self, t: float) -> dict:
+        """Where the largest face speed sits: time, face, position, and phi / h of the two cells."""
+        st, g = self.state, self.grid
+        au, av = np.abs(st.u), np.abs(st.v)
+        if au.max() >= av.max():
+            i, j = np.unravel_index(int(au.argmax()), au.shape)
+            x, y = i * g.dx, (j + 0.5) * g.dy
+            cells = [(max(i - 1, 0), j), (min(i, g.nx - 1), j)]
+            face = "u"
+        else:
+            i, j = np.unravel_index(int(av.argmax()), av.shape)
+            x, y = (i + 0.5) * g.dx, j * g.dy
+            cells = [(i, max(j - 1, 0)), (i, min(j, g.ny - 1))]
+            face = "v"
+        return {"t": round(t, 5), "face": face, "x_m": round(float(x), 4), "y_m": round(float(y), 4),
+                "phi_cells_over_h": [round(float(st.phi[c]) / self.h, 2) for c in cells]}
 
     # ---- the loop ------------------------------------------------------------------------------
 
@@ -307,6 +374,8 @@ class LevelSetRun:
                 self.area_rows.append((t, area, area / self.area0 - 1.0, self.area_added / self.area0))
                 self.check_health(t, step, area)
                 self.run_dir.sampler.push(t, self.probes.values(st.P, self.phi_of_pressure, st.u, st.v, t))
+                if t >= len(self.second_marks) + 1 - 1e-9:
+                    self.second_marks.append((len(self.second_marks) + 1, time.perf_counter() - wall0, step))
                 if snapshots and abs(t - snapshots[0]) < 1e-9:
                     self.write_snapshot(snapshots.pop(0))
                     self.write_area()
@@ -345,15 +414,22 @@ class LevelSetRun:
             "area_correction_added_relative": self.area_added / self.area0,
             "area_uncorrected_final_relative_change": float(rel[-1]) - self.area_added / self.area0,
             "area_correction_total_shift_m": self.total_shift,
+            "air_pockets_filled": self.pockets_filled,
+            "air_pocket_area_filled_relative": self.pocket_area_filled / self.area0,
             "area_correction_max_shift_m": self.max_abs_shift,
             "dt_min_s": float(dts.min()),
             "dt_mean_s": float(dts.mean()),
             "dt_max_s": float(dts.max()),
             "max_speed_m_s": self.max_speed,
+            "max_speed_where": self.max_speed_at,
             "max_divergence_dt": self.max_div,
             "cg_iterations_mean": ps.total_iterations / max(ps.solves, 1),
             "cg_iterations_max": ps.max_seen,
             "solver_wall_s": round(wall, 3),
+            # cost of each simulated second (wall s, steps): violent sloshing makes later seconds far
+            # dearer than the first, so a projection from the first second is only a lower bound
+            "wall_s_per_simulated_second": _per_second([m[1] for m in self.second_marks]),
+            "steps_per_simulated_second": [int(n) for n in _per_second([m[2] for m in self.second_marks])],
         }
         return SolverResult(
             steps=steps,

@@ -32,6 +32,13 @@ Cost: about 6 000 particles at 6 mm for case1; see ``workbench bench mps``.
 from __future__ import annotations
 
 import math
+import os
+
+# numba's OpenMP threading layer spins at every parallel-loop barrier by default; on a machine whose
+# cores are shared with other processes (2 cores here) that made a step ~8x slower with 2 threads.
+# Passive waiting costs nothing measurable when the cores are free. Must be set before the first
+# parallel loop runs (the OpenMP runtime reads it when it starts); an explicit user value wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from ..case import Case
 from ..errors import InputError
@@ -54,8 +61,8 @@ SETTINGS_HELP = {
     "re_number_density": "radius re of number density, gradient, divergence, surface vector (x l0)",
     "re_laplacian": "radius re of the Laplacian Eq. (8): viscosity and PPE (x l0)",
     "gamma": "blending parameter gamma of the mixed source Eq. (11)",
-    "density_source_relaxation": "factor on the density source of Eq. (10) (1 = as printed; MPS codes often "
-                                 "use 0.2 to damp the over-correction of a 1 / dt^2 source)",
+    "density_source_relaxation": "factor on the density source of Eq. (10) (default 1 = as printed; some MPS codes "
+                                 "use ~0.2 to damp the 1 / dt^2 source, which also hides its noise: see docs/mps.md)",
     "beta": "Eq. (12): surface where n* < beta n0",
     "alpha": "Eq. (14): surface where |F| > alpha |F|0",
     "surface_n_low": "Eq. (14) judged only for n >= surface_n_low n0 (below: always surface)",
@@ -77,6 +84,8 @@ SETTINGS_HELP = {
     "collision_restitution": "restitution coefficient e of the collision model",
     "dummy_pressure": "extrapolated = dummy particles enter the pressure gradient with their wall particle's "
                       "pressure extrapolated hydrostatically; none = they are left out of the gradient",
+    "smooth_walls": "wall and dummy particles enter the pressure gradient with their wall-normal component only "
+                    "(flat, free-slip walls; false = the full lattice terms, a corrugated wall under Eq. (4))",
     "probe_radius": "probe pressure = mean over wall particles within this distance (x l0) of the probe",
     "wall_layers": "layers of wall particles (pressure solved)",
     "dummy_layers": "layers of dummy particles behind the walls (number density only)",
@@ -93,12 +102,12 @@ def default_resolution(case: Case, profile: str) -> float:
 class MPSSolver(Solver):
     name = "mps"
     variant = "present"
-    version = "1"
+    version = "2"
     description = ("semi-implicit MPS, present scheme of Zhang, Wan & Hino (2014): kernel (6), gradient (4), "
                    "mixed PPE source (11), surface (13)-(14); tank frame")
     settings_help = SETTINGS_HELP
     scheme: Scheme = PRESENT
-    #: stabilisers that only the traditional scheme needs (see docs/mps.md, "Deviations")
+    #: the Eq. (3) reference (only the traditional scheme uses Eq. (3); see docs/mps.md, "Deviations")
     gradient_reference = "self"
     density_source_relaxation = 1.0
 
@@ -115,7 +124,7 @@ class MPSSolver(Solver):
             "amg_rebuild_every": 25, "amg_rebuild_iterations": 20,
             "compressibility": 4.5e-10, "clip_negative_pressure": True,
             "collision": True, "collision_distance": 0.8, "collision_restitution": 0.2,
-            "dummy_pressure": "extrapolated",
+            "dummy_pressure": "extrapolated", "smooth_walls": True,
             "probe_radius": 1.0, "wall_layers": 1, "dummy_layers": 2, "neighbour_skin": 0.5,
         }
 
@@ -193,8 +202,11 @@ class MPSTraditionalSolver(MPSSolver):
     description = ("semi-implicit MPS, traditional scheme: kernel (5), gradient (3), PPE source (10), "
                    "surface (12); tank frame")
     scheme = TRADITIONAL
+    #: Koshizuka & Oka's (1996) own form of Eq. (3), with the neighbourhood minimum in place of phi_i:
+    #: Eq. (3) as printed is unstable even in a tank at rest (docs/mps.md). The Eq. (10) source is
+    #: used as printed (relaxation 1), so that the comparison with the present scheme is fair.
     gradient_reference = "min"
-    density_source_relaxation = 0.2
+    density_source_relaxation = 1.0
 
 
 __all__ = ["MPSSolver", "MPSTraditionalSolver", "default_resolution"]

@@ -97,7 +97,8 @@ def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_lap, kernel, coef
 
 
 @njit(cache=True, parallel=True)
-def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_min, include_dummy, out):  # Eq. (3)
+def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_min, include_dummy, out,
+                        wall_axis=None):  # Eq. (3)
     """<grad phi>_i = D / n0 sum_j (phi_j - phi_i) / r^2 (r_j - r_i) W over fluid and wall neighbours
     (and dummy ones with ``include_dummy``, which then need a pressure).
 
@@ -126,19 +127,28 @@ def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_
             r2 = dx * dx + dy * dy
             if r2 < re * re and r2 > 0.0:
                 c = (phi[j] - ref) / r2 * weight(np.sqrt(r2), re, kernel)
-                gx += c * dx
-                gy += c * dy
+                ax = 0
+                if wall_axis is not None:
+                    ax = wall_axis[j]
+                if ax != 2:
+                    gx += c * dx
+                if ax != 1:
+                    gy += c * dy
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 
 
 @njit(cache=True, parallel=True)
-def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, include_dummy, out):  # Eq. (4)
+def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, include_dummy, out,
+                          wall_axis=None):  # Eq. (4)
     """<grad phi>_i = D / n0 sum_j (phi_j + phi_i) / r^2 (r_j - r_i) W: pairwise symmetric, repulsive.
 
     Over fluid and wall neighbours, and dummy ones with ``include_dummy``: without them the phi_i
     sum is lopsided next to a wall (the dummy row 2 l0 behind the first fluid row is missing) and
     pushes the first fluid rows into the wall even at rest.
+
+    ``wall_axis`` (optional, per particle: 0 = both components, 1 = x only, 2 = y only) keeps only
+    the wall-normal part of a wall or dummy neighbour's term (:func:`smooth_wall_axes`).
     """
     for i in prange(n_rows):
         gx = 0.0
@@ -152,8 +162,13 @@ def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, in
             r2 = dx * dx + dy * dy
             if r2 < re * re and r2 > 0.0:
                 c = (phi[j] + phi[i]) / r2 * weight(np.sqrt(r2), re, kernel)
-                gx += c * dx
-                gy += c * dy
+                ax = 0
+                if wall_axis is not None:
+                    ax = wall_axis[j]
+                if ax != 2:
+                    gx += c * dx
+                if ax != 1:
+                    gy += c * dy
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 
@@ -207,6 +222,28 @@ def ppe_matrix(pos, kind, surface, start, nbr, n_rows, re_lap, kernel, coefficie
             indices[counts[i] + m] = idx[base + m]
             data[counts[i] + m] = val[base + m]
     return counts, indices, data
+
+
+def smooth_wall_axes(pos, kind, length, height, tol):
+    """Per particle: 0 for fluid particles and for wall/dummy particles in a tank corner, 1 for those
+    of a side wall (x <= 0 or x >= L: their term keeps only its x component), 2 for those of the
+    bottom or the ceiling (keeps only y). Set-up helper (NumPy), not a step operator.
+
+    Why: with the repulsive Eq. (4) a fluid particle pressed against the wall lattice with a force
+    ~ (p_i + p_j) sits in the valleys between wall particles; the tangential components of the wall
+    terms, which cancel on average along a flat wall, then act as a corrugation that holds the
+    bottom layer like a spring and rubs it (on case1's free sloshing at 10 mm, removing it
+    lengthened the mode-1 period from 1.6 s to 1.73 s, linear 2.248 s, and slowed its decay).
+    Keeping only the wall-normal part makes the discrete wall flat (free slip, as the continuous
+    wall of Eq. (2) without a wall shear model)."""
+    x, y = pos[:, 0], pos[:, 1]
+    side = (x < tol) | (x > length - tol)
+    floor = (y < tol) | (y > height - tol)
+    axis = np.zeros(len(kind), np.int8)
+    solid = kind != FLUID
+    axis[solid & side & ~floor] = 1
+    axis[solid & floor & ~side] = 2
+    return axis
 
 
 @njit(cache=True)

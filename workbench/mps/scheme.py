@@ -43,6 +43,7 @@ class Parameters:
     gradient_min_reference: bool  # Eq. (3) with the neighbourhood minimum instead of phi_i
     density_relaxation: float  # factor on the Eq. (10) source (1 = as printed)
     dummy_in_gradient: bool  # dummy particles carry an extrapolated pressure into the gradient
+    wall_axis: np.ndarray | None = None  # smooth walls: wall-normal part only (operators.smooth_wall_axes)
 
 
 @dataclass
@@ -66,14 +67,14 @@ class Fields:
 def gradient_eq3(f: Fields, p: np.ndarray, prm: Parameters) -> np.ndarray:  # Eq. (3)
     out = np.zeros((f.n_fluid, 2))
     op.gradient_difference(f.pos, p, f.kind, f.start, f.nbr, f.n_fluid, prm.lattice.re_n, prm.kernel,
-                           prm.lattice.n0, prm.gradient_min_reference, prm.dummy_in_gradient, out)
+                           prm.lattice.n0, prm.gradient_min_reference, prm.dummy_in_gradient, out, prm.wall_axis)
     return out
 
 
 def gradient_eq4(f: Fields, p: np.ndarray, prm: Parameters) -> np.ndarray:  # Eq. (4)
     out = np.zeros((f.n_fluid, 2))
     op.gradient_conservative(f.pos, p, f.kind, f.start, f.nbr, f.n_fluid, prm.lattice.re_n, prm.kernel,
-                             prm.lattice.n0, prm.dummy_in_gradient, out)
+                             prm.lattice.n0, prm.dummy_in_gradient, out, prm.wall_axis)
     return out
 
 

@@ -5,10 +5,14 @@ A step from t to t + dt (tank frame; walls at rest in it):
 1. explicit part: u* = u + dt (nu <lap u> + f), r* = r + dt u*, with the viscous term by Eq. (8)
    at r and the body force f of :meth:`workbench.motion.TankMotion.body_force` at t + dt / 2
    (gravity, tank acceleration and, for rotating tanks, Euler, centrifugal and Coriolis with u);
-2. at r*: number density n* (Eq. (7)), free-surface flags (scheme), PPE source (scheme), the
+2. collisions of particles closer than ``collision_distance`` l0 (optional), on u*, r*, before
+   the pressure (Koshizuka's order), so that the PPE projects the velocities they leave;
+3. at r*: number density n* (Eq. (7)), free-surface flags (scheme), PPE source (scheme), the
    matrix of Eq. (8); solve for p (pyamg-preconditioned CG), clip p < 0 to 0;
-3. correction: u = u* - dt / rho <grad p> (scheme gradient at r*), r = r* + dt (u - u*);
-4. collisions of particles closer than ``collision_distance`` l0 (optional).
+4. correction: u = u* - dt / rho <grad p> (scheme gradient at r*), r = r* + dt (u - u*).
+
+Before the first step :meth:`Simulation.initial_pressure` solves the PPE for the still fluid under
+the body force (the hydrostatic pressure), so the first probe row (t = 0) is physical.
 
 The time step is dt = min(dt_max, C l0 / max |u|), shortened to land on snapshot times and the
 end time (never below half a normal step, since the Eq. (10) source scales with 1 / dt^2).
@@ -72,7 +76,9 @@ class Simulation:
                               surface_high=settings["surface_n_high"],
                               gradient_min_reference=settings["gradient_reference"] == "min",
                               density_relaxation=settings["density_source_relaxation"],
-                              dummy_in_gradient=settings["dummy_pressure"] == "extrapolated")
+                              dummy_in_gradient=settings["dummy_pressure"] == "extrapolated",
+                              wall_axis=(op.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height,
+                                                             1e-6 * l0) if settings["smooth_walls"] else None))
         margin = (settings["wall_layers"] + settings["dummy_layers"] + 1) * l0
         L, H = case.tank.length, case.tank.height
         self.lists = VerletLists((-margin, -margin, L + margin, H + margin), self.nr, self.nf,
@@ -93,6 +99,7 @@ class Simulation:
         #: max fluid speed in each tenth of the run (spurious-speed diagnostics)
         self.speed_window = case.run.end_time / 10.0
         self.speed_by_window = [0.0] * 10
+        self.p90_by_window = [0.0] * 10
 
     # ---- set-up ---------------------------------------------------------------------------------
 
@@ -151,6 +158,48 @@ class Simulation:
         self.vel[:nf] += dt * accel
         self.pos[:nf] += dt * self.vel[:nf]
 
+    def initial_pressure(self, t: float) -> int:
+        """The pressure at the start (fluid at rest): the PPE (8) whose source is the divergence of the
+        body-force velocity, A p = -rho <div f> (f at the fluid particles, 0 at the walls), i.e. the
+        pressure that would stop the body force from accelerating the still fluid into the walls.
+
+        This is the source of Eq. (11) with gamma = 0 for the velocity u* = dt f that one explicit step
+        from rest gives (dt cancels), so it serves both schemes; for still water under gravity it is the
+        hydrostatic pressure rho g (h - y) in the discrete form of the step's own operators. It gives
+        the first probe row (t = 0) and the first warm start of the iterative solver; the steps solve
+        their own PPE as before.
+        """
+        lat, lists = self.lattice, self.lists
+        lists.update(self.pos)
+        op.number_density(self.pos, lists.short_start, lists.short_nbr, self.nr, lat.re_n, self.prm.kernel,
+                          self.n_star)
+        self.n_k[:] = self.n_star
+        rest = np.zeros_like(self.vel)
+        if self.motion.rotates:
+            rest[: self.nf] = self.motion.body_force(self.pos[: self.nf], t, velocity=rest[: self.nf])
+        else:
+            rest[: self.nf] = self.motion.uniform_body_force(t)[None, :]
+        fields = Fields(self.pos, rest, self.kind, self.nf, self.nr, lists.short_start, lists.short_nbr,
+                        self.n_star, self.n_k)
+        self.surface = surface_flags(self.scheme, fields, self.prm)
+        div = np.zeros(self.nr)
+        op.velocity_divergence(self.pos, rest, lists.short_start, lists.short_nbr, self.nr, lat.re_n,
+                               self.prm.kernel, lat.n0, div)
+        b = np.where(self.surface, 0.0, -self.rho * div)
+        dt = self.s["dt_max"]
+        indptr, indices, data = op.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
+                                              self.nr, lat.re_lap, self.prm.kernel, lat.laplacian_coefficient,
+                                              self.rho * self.s["compressibility"] / dt**2, self.surface_diag)
+        p, ok = self.ppe.solve((indptr, indices, data), b, self.p[: self.nr])
+        if not ok:
+            raise SolverFailure(f"initial pressure equation did not converge to {self.s['ppe_tolerance']:g} in "
+                                f"{self.s['ppe_max_iterations']} iterations ({self.nr} unknowns)", time=t, step=0)
+        if self.s["clip_negative_pressure"]:
+            np.maximum(p, 0.0, out=p)
+        self.p[: self.nr] = p
+        self.dummy_pressure(t)
+        return self.ppe.last_iterations
+
     def pressure_step(self, dt: float, t: float, step: int) -> int:
         lat, lists = self.lattice, self.lists
         op.number_density(self.pos, lists.short_start, lists.short_nbr, self.nr, lat.re_n, self.prm.kernel,
@@ -207,6 +256,11 @@ class Simulation:
         self.max_speed_seen = max(self.max_speed_seen, umax)
         window = min(int(t / self.speed_window), len(self.speed_by_window) - 1)
         self.speed_by_window[window] = max(self.speed_by_window[window], umax)
+        if self.nf:  # the bulk: 90th percentile of the fluid speed
+            speed = np.sqrt((self.vel[: self.nf] ** 2).sum(axis=1))
+            k = int(0.9 * (self.nf - 1))
+            p90 = float(np.partition(speed, k)[k])
+            self.p90_by_window[window] = max(self.p90_by_window[window], p90)
         dt = self.s["dt_max"]
         if umax > 0.0:
             dt = min(dt, self.s["courant"] * self.l0 / umax)
@@ -235,6 +289,8 @@ class Simulation:
         events = sorted({float(s) for s in case.run.snapshot_times} | {end})
         pending_snaps = sorted(float(s) for s in case.run.snapshot_times)
         t, step = 0.0, 0
+        self.initial_pressure(0.0)
+        run_dir.sampler.push(0.0, self.probe_values())
         if pending_snaps and pending_snaps[0] <= 0.0:
             self.snapshot(run_dir, 0.0)
             pending_snaps.pop(0)
@@ -253,10 +309,11 @@ class Simulation:
             t0 = self.timers.add("explicit", t0)
             self.lists.update(self.pos)
             t0 = self.timers.add("neighbours", t0)
-            ppe_its.append(self.pressure_step(dt, t + dt, step + 1))
-            t0 = time.perf_counter()
             if self.s["collision"]:
                 self.collision_step(dt)
+                t0 = self.timers.add("collisions", t0)
+            ppe_its.append(self.pressure_step(dt, t + dt, step + 1))
+            t0 = time.perf_counter()
             t = next_event if abs(t + dt - next_event) < 1e-12 else t + dt
             step += 1
             self.dt_history.append(dt)
@@ -282,6 +339,7 @@ class Simulation:
             "collisions": self.collisions,
             "max_fluid_speed_m_s": round(self.max_speed_seen, 4),
             "max_fluid_speed_by_tenth_m_s": [round(v, 4) for v in self.speed_by_window],
+            "p90_fluid_speed_by_tenth_m_s": [round(v, 4) for v in self.p90_by_window],
             "timers_s": {k: round(v, 3) for k, v in self.timers.seconds.items()},
             "lattice": {"n0": self.lattice.n0, "n0_laplacian": self.lattice.n0_lap, "lambda_m2": self.lattice.lam,
                         "lambda_over_l0_sq": self.lattice.lam / self.l0**2, "F0": self.lattice.f0},

@@ -25,7 +25,7 @@ from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
 from .. import __version__  # noqa: E402
 from ..case import Case  # noqa: E402
-from ..compare.case_compare import CaseComparison, compare_case  # noqa: E402
+from ..compare.case_compare import CaseComparison, compare_case, run_status  # noqa: E402
 from ..history import check_baseline, load_history, record_history, write_baseline, TRACKED  # noqa: E402
 from ..motion import TankMotion  # noqa: E402
 from ..results import atomic_write_json, atomic_write_text, git_commit  # noqa: E402
@@ -88,7 +88,7 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink) -> dict[str, Any]:
         "probes": case.probes,
         "experiment": None if exp is None else f"{exp.citation} ({exp.folder})",
         "experiment_note": case.experiment.note,
-        "runs": [{"solver": s, "resolution": r.meta.get("resolution"), "counts": r.meta.get("counts"),
+        "runs": [{"solver": s, "status": run_status(r), "resolution": r.meta.get("resolution"), "counts": r.meta.get("counts"),
                   "steps": r.meta.get("steps"), "wall": r.meta.get("wall_time_s"),
                   "commit": (r.meta.get("git_commit") or "")[:12], "path": r.path} for s, r in cmp.runs.items()],
         "case_figures": [], "probe_sections": [], "late_figures": [],
@@ -189,7 +189,8 @@ def _summary_lines(all_metrics: list[dict], regressions: list[str]) -> list[str]
         else:
             lines.append(f"  experiment: {m['experiment']['citation'][:110]}")
         for s, r in m["runs"].items():
-            lines.append(f"  run {s:16s} res={r['resolution']} counts={r['counts']} steps={r['steps']} wall={r['wall_time_s']} s")
+            status = "" if r.get("status", "complete") == "complete" else f" {r['status']}"
+            lines.append(f"  run {s:16s}{status} res={r['resolution']} counts={r['counts']} steps={r['steps']} wall={r['wall_time_s']} s")
         for probe, pm in m["probes"].items():
             lines.append(f"  {probe}{' (ASSUMED position)' if pm['assumed'] else ''}: reference {pm['reference']}")
             for s, sm in pm["solvers"].items():
