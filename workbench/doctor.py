@@ -15,9 +15,14 @@ INSTALL_COMMAND = "apt-get install -y openfoam"
 PYTHON_PACKAGES = ("numpy", "scipy", "numba", "pyamg", "pandas", "matplotlib", "meshio", "pyvista", "jinja2", "PIL")
 
 
-def openfoam_env(extra: dict | None = None) -> dict:
-    """The environment every OpenFOAM command needs (Debian's build reads WM_PROJECT_DIR)."""
+def openfoam_env(extra: dict | None = None, cwd: str | os.PathLike | None = None) -> dict:
+    """The environment every OpenFOAM command needs (Debian's build reads WM_PROJECT_DIR).
+
+    PWD is set to the directory the command will run in (``cwd``, default the current one): OpenFOAM
+    reads it, and prints a "PWD is invalid" warning into its output when it is missing or stale
+    (tox does not pass PWD on), which would corrupt e.g. ``foamDictionary -value`` answers."""
     env = dict(os.environ)
+    env["PWD"] = os.path.abspath(cwd) if cwd is not None else os.getcwd()
     env.setdefault("WM_PROJECT_DIR", OPENFOAM_DIR)
     env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
     env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")

@@ -132,7 +132,7 @@ class FoamCommand:
             out.write(f"// workbench: {' '.join(self.argv)}\n")
             out.flush()
             try:
-                proc = subprocess.Popen(self.argv, cwd=self.case_dir, env=openfoam_env(), stdout=out,
+                proc = subprocess.Popen(self.argv, cwd=self.case_dir, env=openfoam_env(cwd=self.case_dir), stdout=out,
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
             except OSError as err:
                 raise SolverFailure(f"{self.name} could not be started: {err}") from None
