@@ -8,45 +8,15 @@ front reaches the far wall is the tip of the surge along the floor. The MPS vers
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from published import MARTIN_MOYCE_N2_2
+from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_N2_2, write_dam_break_case
 from workbench.case import load_case
 from workbench.runner import run_case
 from workbench.snapshots import read_surface, surface_stem
 
-A = 0.146  # column width (m); height 2 a, tank 4 a wide: Koshizuka & Oka (1996)
-
-DAM_BREAK = """
-name = "dam_break_martin_moyce"
-description = "water column a x 2a (a = 0.146 m) collapsing in a 4a wide tank; Martin & Moyce n^2 = 2"
-[tank]
-length = 0.584
-height = 0.35
-[fluid]
-density = 1000.0
-kinematic_viscosity = 1.0e-6
-[[water.box]]
-x = [0.0, 0.146]
-y = [0.0, 0.292]
-[motion]
-type = "none"
-[[probes]]
-name = "far_wall"
-x = 0.584
-y = 0.01
-[[probes]]
-name = "column_foot"
-x = 0.0
-y = 0.01
-[run]
-end_time = END
-probe_interval = 0.001
-snapshot_times = [SNAPS]
-"""
+A = DAM_BREAK_WIDTH
 
 
 def _front(run_path, t: float) -> float:
@@ -67,11 +37,7 @@ def test_surge_front_follows_martin_and_moyce(solver, resolution, runs_root, tmp
     1.47, 2.29, 3.00, i.e. 13-19 % ahead, the two codes within 0.01 a of each other. A wrong
     gravity, a stuck or a leaking front is far outside this band.
     """
-    scale = math.sqrt(2 * 9.81 / A)
-    times = [round(T / scale, 4) for T in MARTIN_MOYCE_N2_2[:, 0]]
-    path = tmp_path / "dam.toml"
-    path.write_text(DAM_BREAK.replace("SNAPS", ", ".join(str(t) for t in times))
-                    .replace("END", str(round(times[-1] + 0.01, 4))))
+    path, times = write_dam_break_case(tmp_path / "dam.toml")
     case = load_case(path)
     rec = run_case(case, solver, {"resolution": resolution}, runs_root=runs_root, show_progress=False).record
     assert rec.complete

@@ -13,7 +13,7 @@ import meshio
 import numpy as np
 import pytest
 
-from published import MARTIN_MOYCE_N2_2
+from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_N2_2, write_dam_break_case
 from workbench.case import BUILTIN_DIR, case_from_dict, load_case
 from workbench.linear import natural_periods
 from workbench.runner import run_case
@@ -206,35 +206,6 @@ def test_small_amplitude_free_sloshing_period(runs_root, tmp_path):
 
 # Martin & Moyce (1952) n^2 = 2 surge front, with its source: tests/published.py
 
-DAM_BREAK = """
-name = "koshizuka_oka_dam_break"
-description = "Koshizuka & Oka (1996) water column 0.146 m x 0.292 m in a 0.584 m wide tank"
-[tank]
-length = 0.584
-height = 0.35
-[fluid]
-density = 1000.0
-kinematic_viscosity = 1.0e-6
-[[water.box]]
-x = [0.0, 0.146]
-y = [0.0, 0.292]
-[motion]
-type = "none"
-[[probes]]
-name = "right_wall"
-x = 0.584
-y = 0.01
-[[probes]]
-name = "left_wall"
-x = 0.0
-y = 0.01
-[run]
-end_time = 0.26
-probe_interval = 0.001
-snapshot_times = [SNAPS]
-"""
-
-
 def dam_break_front(run_path: Path, t: float) -> float:
     mesh = meshio.read(run_path / "snapshots" / f"particles_t{t:.4f}.vtu")
     fluid = mesh.point_data["type"] == 0
@@ -245,11 +216,8 @@ def dam_break_front(run_path: Path, t: float) -> float:
 def test_dam_break_surge_front_follows_martin_and_moyce(runs_root, tmp_path):
     """Surge-front position of the collapsing column within 10 % of a (about one l0 at a / 20) of
     Martin & Moyce's n^2 = 2 data up to T = 2.55 (Koshizuka & Oka's geometry, l0 = a / 40)."""
-    a, g = 0.146, 9.81
-    scale = math.sqrt(2 * g / a)
-    times = [round(T / scale, 4) for T in MARTIN_MOYCE_N2_2[:, 0]]
-    path = tmp_path / "dam.toml"
-    path.write_text(DAM_BREAK.replace("SNAPS", ", ".join(str(t) for t in times)))
+    a = DAM_BREAK_WIDTH
+    path, times = write_dam_break_case(tmp_path / "dam.toml", end_time=0.26)
     case = load_case(path)
     rec = run_case(case, "mps", {"resolution": a / 40}, runs_root=runs_root, show_progress=False).record
     assert rec.complete
