@@ -96,6 +96,32 @@ def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_lap, kernel, coef
         out[i] = coefficient * s
 
 
+@njit(cache=True)
+def _pair_gradient_sum(pos, phi, kind, start, nbr, i, offset, re, kernel, include_dummy, wall_axis):
+    """sum_j (phi_j + offset) / r^2 (r_j - r_i) W(r) over i's neighbours within re: the common sum of
+    Eqs. (3) (offset = -phi_i or -min) and (4) (offset = +phi_i). A wall or dummy neighbour with
+    ``wall_axis`` 1 (2) adds only its x (y) component."""
+    gx = 0.0
+    gy = 0.0
+    for k in range(start[i], start[i + 1]):
+        j = nbr[k]
+        if kind[j] == DUMMY and not include_dummy:
+            continue
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        r2 = dx * dx + dy * dy
+        if r2 < re * re and r2 > 0.0:
+            c = (phi[j] + offset) / r2 * weight(np.sqrt(r2), re, kernel)
+            ax = 0
+            if wall_axis is not None:
+                ax = wall_axis[j]
+            if ax != 2:
+                gx += c * dx
+            if ax != 1:
+                gy += c * dy
+    return gx, gy
+
+
 @njit(cache=True, parallel=True)
 def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_min, include_dummy, out,
                         wall_axis=None):  # Eq. (3)
@@ -116,24 +142,7 @@ def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_
                 dy = pos[j, 1] - pos[i, 1]
                 if dx * dx + dy * dy < re * re:
                     ref = min(ref, phi[j])
-        gx = 0.0
-        gy = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            if kind[j] == DUMMY and not include_dummy:
-                continue
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            if r2 < re * re and r2 > 0.0:
-                c = (phi[j] - ref) / r2 * weight(np.sqrt(r2), re, kernel)
-                ax = 0
-                if wall_axis is not None:
-                    ax = wall_axis[j]
-                if ax != 2:
-                    gx += c * dx
-                if ax != 1:
-                    gy += c * dy
+        gx, gy = _pair_gradient_sum(pos, phi, kind, start, nbr, i, -ref, re, kernel, include_dummy, wall_axis)
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 
@@ -151,24 +160,7 @@ def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, in
     the wall-normal part of a wall or dummy neighbour's term (:func:`smooth_wall_axes`).
     """
     for i in prange(n_rows):
-        gx = 0.0
-        gy = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            if kind[j] == DUMMY and not include_dummy:
-                continue
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            if r2 < re * re and r2 > 0.0:
-                c = (phi[j] + phi[i]) / r2 * weight(np.sqrt(r2), re, kernel)
-                ax = 0
-                if wall_axis is not None:
-                    ax = wall_axis[j]
-                if ax != 2:
-                    gx += c * dx
-                if ax != 1:
-                    gy += c * dy
+        gx, gy = _pair_gradient_sum(pos, phi, kind, start, nbr, i, phi[i], re, kernel, include_dummy, wall_axis)
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 
