@@ -36,6 +36,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numba import njit
 
+from ..smoothers import gauss_seidel_sweep
+
 
 @njit(cache=True, inline="always")
 def ghost_fraction(phi_water, phi_air, theta_min):
@@ -214,23 +216,6 @@ def csr_rows(indptr, indices, data, rows):
             out_dat[k0] = data[k]
             k0 += 1
     return out_ptr, out_idx, out_dat
-
-
-@njit(cache=True)
-def gauss_seidel_sweep(ap, aj, ax, x, b, forward):
-    """One Gauss-Seidel sweep on A x = b (in place), forward or backward through the rows."""
-    n = b.size
-    for step in range(n):
-        i = step if forward else n - 1 - step
-        diag = 0.0
-        acc = b[i]
-        for k in range(ap[i], ap[i + 1]):
-            j = aj[k]
-            if j == i:
-                diag = ax[k]
-            else:
-                acc -= ax[k] * x[j]
-        x[i] = acc / diag
 
 
 @njit(cache=True)

@@ -24,6 +24,8 @@ import pyamg
 import scipy.sparse as sp
 from numba import njit
 
+from ..smoothers import gauss_seidel_sweep
+
 
 @njit(cache=True)
 def _spmv(indptr, indices, data, x, out):
@@ -32,22 +34,6 @@ def _spmv(indptr, indices, data, x, out):
         for k in range(indptr[i], indptr[i + 1]):
             s += data[k] * x[indices[k]]
         out[i] = s
-
-
-@njit(cache=True)
-def _gauss_seidel(indptr, indices, data, x, b, forward):
-    n = indptr.shape[0] - 1
-    for m in range(n):
-        i = m if forward else n - 1 - m
-        s = b[i]
-        d = 1.0
-        for k in range(indptr[i], indptr[i + 1]):
-            j = indices[k]
-            if j == i:
-                d = data[k]
-            else:
-                s -= data[k] * x[j]
-        x[i] = s / d
 
 
 @njit(cache=True)
@@ -66,7 +52,7 @@ def _v_cycle(levels_n, a_ip, a_ix, a_d, p_ip, p_ix, p_d, r_ip, r_ix, r_d,
         b = work_b[o:o + n]
         x = work_x[o:o + n]
         x[:] = 0.0
-        _gauss_seidel(ip, ix, d, x, b, True)
+        gauss_seidel_sweep(ip, ix, d, x, b, True)
         r = work_r[o:o + n]
         _spmv(ip, ix, d, x, r)
         for i in range(n):
@@ -96,7 +82,7 @@ def _v_cycle(levels_n, a_ip, a_ix, a_d, p_ip, p_ix, p_d, r_ip, r_ix, r_d,
         for i in range(n):
             x[i] += corr[i]
         ip = a_ip[a_po[lv]:a_po[lv] + n + 1]
-        _gauss_seidel(ip, a_ix[a_zo[lv]:], a_d[a_zo[lv]:], x, work_b[o:o + n], False)
+        gauss_seidel_sweep(ip, a_ix[a_zo[lv]:], a_d[a_zo[lv]:], x, work_b[o:o + n], False)
     x0[:] = work_x[:n0]
 
 
