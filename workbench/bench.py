@@ -85,11 +85,7 @@ def _full_runs(case, solver_name: str) -> list[str]:
     from .results import find_runs
 
     lines = []
-    try:
-        records = find_runs(None, case=case.name, solver=solver_name)
-    except WorkbenchError:
-        return lines
-    for rec in records:
+    for rec in find_runs(None, case=case.name, solver=solver_name):
         m = rec.meta
         simulated = float((m.get("case") or {}).get("end_time") or 0)
         if not rec.complete or simulated < case.run.end_time:
