@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_N2_2, write_dam_break_case
+from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_FRONT_TOLERANCE, MARTIN_MOYCE_N2_2, write_dam_break_case
 from workbench.case import load_case
 from workbench.runner import run_case
 from workbench.snapshots import read_surface, surface_stem
@@ -31,9 +31,9 @@ def _front(run_path, t: float) -> float:
 def test_surge_front_follows_martin_and_moyce(solver, resolution, runs_root, tmp_path):
     """Front position Z = z / a within 20 % of the measured value up to T = 2.55 (Z = 3).
 
-    Why 20 %: computed fronts are known to lead Martin & Moyce's, which include the time the gate
-    took to open and the friction of a real floor (free-slip here). Measured on this machine at
-    a / 30: levelset Z = 1.40, 1.75, 2.64, 3.38 and interFoam 1.40, 1.74, 2.64, 3.39 against 1.22,
+    Why 20 % (MARTIN_MOYCE_FRONT_TOLERANCE): computed fronts are known to lead Martin & Moyce's,
+    which include the time the gate took to open and the friction of a real floor (free-slip here).
+    Measured on this machine at a / 30: levelset Z = 1.40, 1.75, 2.64, 3.38 and interFoam 1.40, 1.74, 2.64, 3.39 against 1.22,
     1.47, 2.29, 3.00, i.e. 13-19 % ahead, the two codes within 0.01 a of each other. A wrong
     gravity, a stuck or a leaking front is far outside this band.
     """
@@ -44,5 +44,5 @@ def test_surge_front_follows_martin_and_moyce(solver, resolution, runs_root, tmp
     z = np.array([_front(rec.path, t) / A for t in times])
     measured = MARTIN_MOYCE_N2_2[:, 1]
     assert np.all(np.diff(z) > 0), z  # the front advances
-    allowed = 0.20 * measured
+    allowed = MARTIN_MOYCE_FRONT_TOLERANCE * measured
     assert np.all(np.abs(z - measured) <= allowed), f"{solver}: Z = {np.round(z, 3)}, measured {measured}"

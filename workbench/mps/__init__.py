@@ -43,7 +43,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from ..case import Case
 from ..errors import InputError
 from ..solver import Solver, SolverResult
-from .scheme import COMPONENT_CHOICES, PRESENT, TRADITIONAL, Scheme
+from .scheme import COMPONENT_CHOICES, PRESENT, TRADITIONAL, WATER_COMPRESSIBILITY, Scheme
 
 #: default spacing (m) and the largest particle count a default/quick run aims at
 DEFAULT_SPACING = {"default": 0.006, "quick": 0.012}
@@ -77,7 +77,8 @@ SETTINGS_HELP = {
     "amg_method": "multigrid preconditioner: rs = classical Ruge-Stueben, sa = smoothed aggregation",
     "amg_rebuild_every": "rebuild the multigrid hierarchy at least every this many steps",
     "amg_rebuild_iterations": "rebuild it at once when a solve took more CG iterations than this",
-    "compressibility": "weak compressibility kappa (1/Pa) on the PPE diagonal rho kappa / dt^2 (keeps A regular)",
+    "compressibility": "quasi-compressibility kappa (1/Pa): the PPE is -<lap p> + rho kappa / dt^2 (p - p_previous) = b "
+                       "(sound speed 1 / sqrt(rho kappa); also keeps A regular in a full tank)",
     "clip_negative_pressure": "set negative pressures to zero after each solve",
     "collision": "apply the particle collision model",
     "collision_distance": "pairs closer than this (x l0) and still approaching collide",
@@ -102,7 +103,7 @@ def default_resolution(case: Case, profile: str) -> float:
 class MPSSolver(Solver):
     name = "mps"
     variant = "present"
-    version = "2"
+    version = "3"
     description = ("semi-implicit MPS, present scheme of Zhang, Wan & Hino (2014): kernel (6), gradient (4), "
                    "mixed PPE source (11), surface (13)-(14); tank frame")
     settings_help = SETTINGS_HELP
@@ -110,6 +111,11 @@ class MPSSolver(Solver):
     #: the Eq. (3) reference (only the traditional scheme uses Eq. (3); see docs/mps.md, "Deviations")
     gradient_reference = "self"
     density_source_relaxation = 1.0
+    #: Tanaka & Masunaga's (2010, the paper's ref. [13]) quasi-compressibility kappa (1/Pa), i.e. a
+    #: sound speed 1 / sqrt(rho kappa) = 100 m/s: without it the Eq. (4) + Eq. (11) pressure flips
+    #: between ~0 and several times hydrostatic from one step to the next and the dam break blows up
+    #: at l0 <= a/30 (docs/mps.md, "Quasi-compressibility")
+    compressibility = 1.0e-7
 
     def default_settings(self, case: Case, profile: str = "default") -> dict:
         sch = self.scheme
@@ -122,7 +128,7 @@ class MPSSolver(Solver):
             "courant": 0.2, "acceleration_number": 0.25, "dt_max": 1.0e-3, "dt_min": 1.0e-7,
             "ppe_tolerance": 1.0e-8, "ppe_max_iterations": 500, "amg_method": "rs",
             "amg_rebuild_every": 25, "amg_rebuild_iterations": 20,
-            "compressibility": 4.5e-10, "clip_negative_pressure": True,
+            "compressibility": self.compressibility, "clip_negative_pressure": True,
             "collision": True, "collision_distance": 0.8, "collision_restitution": 0.2,
             "dummy_pressure": "extrapolated", "smooth_walls": True,
             "probe_radius": 1.0, "wall_layers": 1, "dummy_layers": 2, "neighbour_skin": 0.5,
@@ -207,6 +213,8 @@ class MPSTraditionalSolver(MPSSolver):
     #: used as printed (relaxation 1), so that the comparison with the present scheme is fair.
     gradient_reference = "min"
     density_source_relaxation = 1.0
+    #: water's own compressibility: the traditional scheme as Koshizuka & Oka ran it
+    compressibility = WATER_COMPRESSIBILITY
 
 
 __all__ = ["MPSSolver", "MPSTraditionalSolver", "default_resolution"]

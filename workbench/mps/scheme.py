@@ -28,6 +28,11 @@ from . import operators as op
 from .kernels import KERNELS, LatticeConstants
 
 
+#: water's compressibility (1/Pa): the traditional scheme's PPE regularisation and that of the
+#: initial (incompressible) pressure solve of both schemes
+WATER_COMPRESSIBILITY = 4.5e-10
+
+
 @dataclass(frozen=True)
 class Parameters:
     """Numbers the scheme components need (from the settings and the lattice)."""

@@ -36,7 +36,7 @@ from .neighbours import VerletLists
 from .output import write_snapshot
 from .particles import DUMMY, WALL, build_particles
 from .ppe import PressureSolver
-from .scheme import Fields, Parameters, Scheme, surface_flags
+from .scheme import WATER_COMPRESSIBILITY, Fields, Parameters, Scheme, surface_flags
 
 
 @dataclass
@@ -186,10 +186,12 @@ class Simulation:
         op.velocity_divergence(self.pos, rest, lists.short_start, lists.short_nbr, self.nr, lat.re_n,
                                self.prm.kernel, lat.n0, div)
         b = np.where(self.surface, 0.0, -self.rho * div)
+        # incompressible: the quasi-compressibility (kappa ~ 1e-7 / Pa) would lower this pressure by
+        # ~40 % in one solve; water's own kappa only keeps A regular
         dt = self.s["dt_max"]
         indptr, indices, data = op.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
                                               self.nr, lat.re_lap, self.prm.kernel, lat.laplacian_coefficient,
-                                              self.rho * self.s["compressibility"] / dt**2, self.surface_diag)
+                                              self.rho * WATER_COMPRESSIBILITY / dt**2, self.surface_diag)
         p, ok = self.ppe.solve((indptr, indices, data), b, self.p[: self.nr])
         if not ok:
             raise SolverFailure(f"initial pressure equation did not converge to {self.s['ppe_tolerance']:g} in "
@@ -208,10 +210,14 @@ class Simulation:
                         self.n_star, self.n_k)
         self.surface = surface_flags(self.scheme, fields, self.prm)
         b = self.scheme.ppe_source(fields, self.surface, dt, self.prm)
+        # quasi-compressibility (Tanaka & Masunaga 2010): -<lap p> + rho kappa / dt^2 (p - p^k) = b, i.e.
+        # div u = -kappa dp/dt; the p^k term keeps a fluid at rest unbiased
+        compressibility = self.rho * self.s["compressibility"] / dt**2
+        b += np.where(self.surface, 0.0, compressibility * self.p[: self.nr])
         t0 = time.perf_counter()
         indptr, indices, data = op.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
                                               self.nr, lat.re_lap, self.prm.kernel, lat.laplacian_coefficient,
-                                              self.rho * self.s["compressibility"] / dt**2, self.surface_diag)
+                                              compressibility, self.surface_diag)
         t0 = self.timers.add("ppe_assembly", t0)
         p, ok = self.ppe.solve((indptr, indices, data), b, self.p[: self.nr])
         self.timers.add("ppe_solve", t0)
