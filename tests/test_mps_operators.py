@@ -245,3 +245,40 @@ def test_smooth_walls_push_only_along_the_wall_normal():
         assert smooth[0, 1] == pytest.approx(rough[0, 1])
         if shift == 0.25:
             assert abs(rough[0, 0]) > 0.02 * abs(rough[0, 1])  # the corrugation (3.8 %) that smooth walls remove
+
+
+def test_quasi_compressible_pressure_equation_leaves_a_steady_pressure_unchanged():
+    """The quasi-compressibility rho kappa / dt^2 (p - p^k): solving the PPE with it, with p^k = the
+    incompressible pressure of a fluid at rest, returns that pressure (no bias at rest), while the
+    diagonal term alone (without p^k on the right-hand side) would lower it by tens of per cent."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from workbench.mps import MPSSolver
+    from workbench.mps.simulation import Simulation
+
+    case = load_case("case1")
+    solver = MPSSolver()
+    settings = {**solver.default_settings(case), "resolution": 0.012}
+    sim = Simulation(case, settings, solver._checked(case, settings))
+    sim.initial_pressure(0.0)
+    p_rest = sim.p[: sim.nr].copy()
+    lat, lists = sim.lattice, sim.lists
+    div = np.zeros(sim.nr)
+    body = np.zeros_like(sim.vel)
+    body[: sim.nf] = sim.motion.uniform_body_force(0.0)[None, :]
+    op.velocity_divergence(sim.pos, body, lists.short_start, lists.short_nbr, sim.nr, lat.re_n, sim.prm.kernel,
+                           lat.n0, div)
+    b0 = np.where(sim.surface, 0.0, -sim.rho * div)
+    coefficient = sim.rho * 1e-7 / 5e-4**2
+    ip, ix, d = op.ppe_matrix(sim.pos, sim.kind, sim.surface, lists.long_start, lists.long_nbr, sim.nr, lat.re_lap,
+                              sim.prm.kernel, lat.laplacian_coefficient, coefficient, sim.surface_diag)
+    A = sp.csr_matrix((d, ix, ip), shape=(sim.nr, sim.nr))
+    b = b0.copy()
+    op.quasi_compressibility_source(p_rest, coefficient, sim.surface, b)
+    p_memory = spla.spsolve(A.tocsc(), b)
+    p_diagonal_only = spla.spsolve(A.tocsc(), b0)
+    scale = p_rest.max()
+    assert np.abs(p_memory - p_rest).max() < 2e-3 * scale
+    assert p_diagonal_only.max() < 0.9 * scale
+    assert not np.any(b[sim.surface])

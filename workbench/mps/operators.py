@@ -257,6 +257,17 @@ def ppe_source_mixed(div_star, n_k, n0, rho, dt, gamma, surface, out):  # Eq. (1
 
 
 @njit(cache=True)
+def quasi_compressibility_source(p_previous, coefficient, surface, out):
+    """Add rho kappa / dt^2 p^k (``coefficient`` = rho kappa / dt^2) to the right-hand side of the rows
+    that are not surface rows: with the same coefficient on A's diagonal this is the PPE of
+    Tanaka & Masunaga's quasi-compressibility, div u = -kappa (p - p^k) / dt, which leaves a
+    pressure that does not change from step to step (a fluid at rest) as it is."""
+    for i in range(out.shape[0]):
+        if not surface[i]:
+            out[i] += coefficient * p_previous[i]
+
+
+@njit(cache=True)
 def surface_by_density(n_star, n0, beta, out):  # Eq. (12)
     """Surface where n* < beta n0."""
     for i in range(out.shape[0]):

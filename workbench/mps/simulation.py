@@ -8,7 +8,8 @@ A step from t to t + dt (tank frame; walls at rest in it):
 2. collisions of particles closer than ``collision_distance`` l0 (optional), on u*, r*, before
    the pressure (Koshizuka's order), so that the PPE projects the velocities they leave;
 3. at r*: number density n* (Eq. (7)), free-surface flags (scheme), PPE source (scheme), the
-   matrix of Eq. (8); solve for p (pyamg-preconditioned CG), clip p < 0 to 0;
+   matrix of Eq. (8) with the quasi-compressibility rho kappa / dt^2 (p - p^k) of Tanaka & Masunaga
+   (2010) on its diagonal and right-hand side; solve for p (pyamg-preconditioned CG), clip p < 0 to 0;
 4. correction: u = u* - dt / rho <grad p> (scheme gradient at r*), r = r* + dt (u - u*).
 
 Before the first step :meth:`Simulation.initial_pressure` solves the PPE for the still fluid under
@@ -210,10 +211,8 @@ class Simulation:
                         self.n_star, self.n_k)
         self.surface = surface_flags(self.scheme, fields, self.prm)
         b = self.scheme.ppe_source(fields, self.surface, dt, self.prm)
-        # quasi-compressibility (Tanaka & Masunaga 2010): -<lap p> + rho kappa / dt^2 (p - p^k) = b, i.e.
-        # div u = -kappa dp/dt; the p^k term keeps a fluid at rest unbiased
         compressibility = self.rho * self.s["compressibility"] / dt**2
-        b += np.where(self.surface, 0.0, compressibility * self.p[: self.nr])
+        op.quasi_compressibility_source(self.p[: self.nr], compressibility, self.surface, b)
         t0 = time.perf_counter()
         indptr, indices, data = op.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
                                               self.nr, lat.re_lap, self.prm.kernel, lat.laplacian_coefficient,
