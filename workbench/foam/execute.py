@@ -250,7 +250,6 @@ class InterFoamLog:
             self.courant = float(m.group(1))
             self.max_courant = max(self.max_courant, self.courant)
 
-
     def stalled(self) -> str | None:
         """Why the run cannot finish, or None."""
         if self.small_steps >= self.STALL_STEPS:

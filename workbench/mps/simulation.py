@@ -194,14 +194,19 @@ class Simulation:
                                               self.nr, lat.re_lap, self.prm.kernel, lat.laplacian_coefficient,
                                               self.rho * WATER_COMPRESSIBILITY / dt**2, self.surface_diag)
         p, ok = self.ppe.solve((indptr, indices, data), b, self.p[: self.nr])
+        self._accept_pressure(p, ok, t, 0, "initial pressure equation")
+        return self.ppe.last_iterations
+
+    def _accept_pressure(self, p: np.ndarray, ok: bool, t: float, step: int, what: str) -> None:
+        """A solve's pressure becomes the state: fail if it did not converge, clip p < 0 (setting),
+        then the dummy particles' extrapolated pressure."""
         if not ok:
-            raise SolverFailure(f"initial pressure equation did not converge to {self.s['ppe_tolerance']:g} in "
-                                f"{self.s['ppe_max_iterations']} iterations ({self.nr} unknowns)", time=t, step=0)
+            raise SolverFailure(f"{what} did not converge to {self.s['ppe_tolerance']:g} in "
+                                f"{self.s['ppe_max_iterations']} iterations ({self.nr} unknowns)", time=t, step=step)
         if self.s["clip_negative_pressure"]:
             np.maximum(p, 0.0, out=p)
         self.p[: self.nr] = p
         self.dummy_pressure(t)
-        return self.ppe.last_iterations
 
     def pressure_step(self, dt: float, t: float, step: int) -> int:
         lat, lists = self.lattice, self.lists
@@ -220,13 +225,7 @@ class Simulation:
         t0 = self.timers.add("ppe_assembly", t0)
         p, ok = self.ppe.solve((indptr, indices, data), b, self.p[: self.nr])
         self.timers.add("ppe_solve", t0)
-        if not ok:
-            raise SolverFailure(f"pressure equation did not converge to {self.s['ppe_tolerance']:g} in "
-                                f"{self.s['ppe_max_iterations']} iterations ({self.nr} unknowns)", time=t, step=step)
-        if self.s["clip_negative_pressure"]:
-            np.maximum(p, 0.0, out=p)
-        self.p[: self.nr] = p
-        self.dummy_pressure(t)
+        self._accept_pressure(p, ok, t, step, "pressure equation")
         grad = self.scheme.pressure_gradient(fields, self.p, self.prm)
         du = (-dt / self.rho) * grad
         self.max_pressure_accel = float(np.sqrt((grad**2).sum(axis=1).max())) / self.rho if len(grad) else 0.0
