@@ -83,7 +83,7 @@ def test_number_density_is_n0_inside_a_lattice(kernel):
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
-@pytest.mark.parametrize("form", ["eq3", "eq4"])
+@pytest.mark.parametrize("form", ["eq3", "eq3-min", "eq4", "eq4-min"])
 def test_gradient_of_a_linear_field_is_exact(kernel, form):
     lat = lattice_constants(L0, 2.1, 4.0, kernel)
     pos = lattice_block(14)
@@ -91,12 +91,13 @@ def test_gradient_of_a_linear_field_is_exact(kernel, form):
     phi = 3.0 + 120.0 * pos[:, 0] - 45.0 * pos[:, 1]
     v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
     g = np.zeros((len(pos), 2))
-    if form == "eq3":
+    use_min = form.endswith("-min")
+    if form.startswith("eq3"):
         op.gradient_difference(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, lat.n0,
-                               False, True, g)
+                               use_min, True, g)
     else:
         op.gradient_conservative(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_n, kernel, lat.n0,
-                                 True, g)
+                                 use_min, True, g)
     inner = interior(pos, L0, 3)
     np.testing.assert_allclose(g[inner], np.tile([120.0, -45.0], (len(inner), 1)), rtol=1e-9, atol=1e-9)
 
@@ -109,11 +110,15 @@ def test_conservative_gradient_of_a_constant_vanishes_inside_and_pushes_outward_
     v = lists_for(pos, len(pos), lat.re_n, lat.re_lap)
     g = np.zeros((len(pos), 2))
     op.gradient_conservative(pos, np.full(len(pos), 1000.0), kind, v.short_start, v.short_nbr, len(pos),
-                             lat.re_n, kernel, lat.n0, True, g)
+                             lat.re_n, kernel, lat.n0, False, True, g)
     inner = interior(pos, L0, 3)
     np.testing.assert_allclose(g[inner], 0.0, atol=1e-8)
     top_middle = int(np.argmin(np.hypot(pos[:, 0] - pos[:, 0].mean(), pos[:, 1] - pos[:, 1].max())))
     assert g[top_middle, 1] < 0.0  # -grad p / rho points up: out of the block (Eq. (4) is repulsive)
+    # relative to the neighbourhood minimum a constant pressure exerts no force anywhere, edges included
+    op.gradient_conservative(pos, np.full(len(pos), 1000.0), kind, v.short_start, v.short_nbr, len(pos),
+                             lat.re_n, kernel, lat.n0, True, True, g)
+    np.testing.assert_allclose(g, 0.0, atol=1e-8)
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
@@ -238,9 +243,9 @@ def test_smooth_walls_push_only_along_the_wall_normal():
         p = np.full(len(pos), 1000.0)
         rough, smooth = np.zeros((1, 2)), np.zeros((1, 2))
         op.gradient_conservative(pos, p, kind, v.short_start, v.short_nbr, 1, lat.re_n, NONSINGULAR, lat.n0,
-                                 True, rough)
+                                 False, True, rough)
         op.gradient_conservative(pos, p, kind, v.short_start, v.short_nbr, 1, lat.re_n, NONSINGULAR, lat.n0,
-                                 True, smooth, ax)
+                                 False, True, smooth, ax)
         assert smooth[0, 0] == pytest.approx(0.0, abs=1e-9 * abs(smooth[0, 1]))
         assert smooth[0, 1] == pytest.approx(rough[0, 1])
         if shift == 0.25:

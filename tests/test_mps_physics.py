@@ -11,6 +11,7 @@ from pathlib import Path
 
 import meshio
 import numpy as np
+import pandas as pd
 import pytest
 
 from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_FRONT_TOLERANCE, MARTIN_MOYCE_N2_2, write_dam_break_case
@@ -114,6 +115,12 @@ def test_hydrostatic_tank_at_rest(runs_root):
     assert max(by_tenth[-2:]) < 0.15 * speed_scale
     assert max(rec.meta["details"]["p90_fluid_speed_by_tenth_m_s"]) < 0.15 * speed_scale
     assert rec.meta["counts"]["fluid_particles"] == 3980 and rec.meta["counts"]["particles"] == 5804
+    # the layer stays centred (the case is mirror-symmetric; measured 7e-6 m) and keeps its height
+    # (measured: the centre of mass sank 8e-5 m)
+    centre = pd.read_csv(rec.path / "centre_of_mass.csv")
+    assert len(centre) == len(df)
+    assert np.abs(centre.x_m - 0.6).max() < 1e-3
+    assert abs(centre.y_m.iloc[-1] - centre.y_m.iloc[0]) < 1e-3
 
 
 def test_present_scheme_has_less_high_frequency_pressure_than_traditional(runs_root):
@@ -162,9 +169,9 @@ SLOSH_PROBE_HEIGHTS = (0.02, 0.04, 0.06, 0.08)
 def _free_sloshing_case(tmp_path: Path, end_time: float, amp: float = 0.01):
     """A smooth motion table: x = A (1 - cos(pi t / tau)) / 2 for t < tau, then A; tau = 0.5 s.
 
-    A = 10 mm gives a first-mode wave of about 4 mm (3 % of the depth: linear) and a left-right
-    wall-pressure difference of ~ 80 Pa; with A = 4 mm it was ~ 35 Pa under ~ 330 Pa of particle
-    noise at single probes, too little for any period estimate."""
+    A = 10 mm gives a first-mode wave of about 4 mm (3 % of the depth: linear). Wall probes at four
+    heights on each side are kept for a look at the pressures (left minus right: ~ 80 Pa of mode 1
+    under ~ 300 Pa of particle noise); the period comes from the centre of mass."""
     t = np.arange(0.0, end_time + 0.05, 0.01)
     tau = 0.5
     x = np.where(t < tau, 0.5 * amp * (1 - np.cos(np.pi * t / tau)), amp)
@@ -205,21 +212,27 @@ def test_dominant_period_of_a_noisy_decaying_sinusoid():
     assert dominant_period(t, signal) == pytest.approx(2.248, rel=0.01)
 
 
+#: spacing of the free-sloshing validation run (20 particle rows in the depth)
+FREE_SLOSHING_SPACING = 0.006
+
+
 @pytest.mark.validate
 def test_small_amplitude_free_sloshing_period(runs_root, tmp_path):
-    """After a small sway step the layer sloshes freely; the period of the antisymmetric wall
-    pressure (mean of four probes on the left wall minus four on the right, from t = 0.8 s, about 3
-    periods; :func:`dominant_period`) is within 3 % of the linear first mode (2.248 s for case1's
-    tank). validate-marked: about 7 500 steps at 10 mm."""
+    """After a small sway step the layer sloshes freely; the period of the fluid's centre of mass
+    x(t) (mode 1 moves it sideways; from t = 0.8 s, about 3 periods; :func:`dominant_period`) is
+    within 3 % of the linear first mode (2.248 s for case1's tank).
+
+    The centre of mass, not the wall pressures: the left-minus-right pressure of the probes carries
+    ~ 80 Pa of mode 1 under ~ 300 Pa of particle noise, and a fit to it explained as little as 3 %
+    of its variance; the centre of mass is the mean of all fluid particles (fit: 95 % or more).
+    validate-marked: about 10 000 steps at 6 mm (5 min on two cores)."""
     case = _free_sloshing_case(tmp_path, 7.5)
-    rec = run_case(case, "mps", {"resolution": 0.01}, runs_root=runs_root, show_progress=False).record
+    rec = run_case(case, "mps", {"resolution": FREE_SLOSHING_SPACING}, runs_root=runs_root,
+                   show_progress=False).record
     assert rec.complete
-    df = rec.probes()
-    free = df[df.t >= 0.8]
-    left = free[[f"left{k}" for k in range(len(SLOSH_PROBE_HEIGHTS))]].mean(axis=1)
-    right = free[[f"right{k}" for k in range(len(SLOSH_PROBE_HEIGHTS))]].mean(axis=1)
-    signal = (left - right).to_numpy()  # antisymmetric: mode 1 (and 3), not the mean
-    period = dominant_period(free.t.to_numpy(), signal)
+    centre = pd.read_csv(rec.path / "centre_of_mass.csv")
+    free = centre[centre.t >= 0.8]
+    period = dominant_period(free.t.to_numpy(), free.x_m.to_numpy())
     expected = float(natural_periods(1.2, 0.12, 9.81, 1)[0])
     assert expected == pytest.approx(2.248, abs=1e-3)
     assert period == pytest.approx(expected, rel=0.03), period

@@ -54,8 +54,9 @@ SETTINGS_HELP = {
                   "more than 40 000 (quick 3 000) particles",
     "kernel": "weight function: nonsingular = Eq. (6), koshizuka = Eq. (5)",
     "gradient": "pressure gradient: conservative = Eq. (4), difference = Eq. (3)",
-    "gradient_reference": "for the difference gradient Eq. (3): self = phi_i as printed, "
-                          "min = neighbourhood minimum (Koshizuka & Oka)",
+    "gradient_reference": "reference pressure of the gradient: self = as printed (Eq. (3): phi_j - phi_i, "
+                          "Eq. (4): phi_j + phi_i), min = relative to the neighbourhood minimum p_hat "
+                          "(Eq. (3): phi_j - p_hat, Koshizuka & Oka; Eq. (4): phi_j + phi_i - 2 p_hat)",
     "ppe_source": "PPE source: mixed = Eq. (11), density = Eq. (10)",
     "surface_detection": "free surface: asymmetry = Eqs. (13)-(14), density = Eq. (12)",
     "re_number_density": "radius re of number density, gradient, divergence, surface vector (x l0)",
@@ -103,13 +104,16 @@ def default_resolution(case: Case, profile: str) -> float:
 class MPSSolver(Solver):
     name = "mps"
     variant = "present"
-    version = "3"
+    version = "4"
     uses_threads = True
     description = ("semi-implicit MPS, present scheme of Zhang, Wan & Hino (2014): kernel (6), gradient (4), "
                    "mixed PPE source (11), surface (13)-(14); tank frame")
     settings_help = SETTINGS_HELP
     scheme: Scheme = PRESENT
-    #: the Eq. (3) reference (only the traditional scheme uses Eq. (3); see docs/mps.md, "Deviations")
+    #: Eq. (4) as printed. Its repulsion is proportional to the pressure itself, which gives the
+    #: particle ensemble a shear stiffness of the order of the pressure: small-amplitude sloshing is
+    #: 30 % too fast at any spacing. ``min`` (relative to the neighbourhood minimum) removes most of
+    #: that but leaves a fluid at rest that never settles (docs/mps.md, the free-sloshing limitation)
     gradient_reference = "self"
     density_source_relaxation = 1.0
     #: Tanaka & Masunaga's (2010, the paper's ref. [13]) quasi-compressibility kappa (1/Pa), i.e. a

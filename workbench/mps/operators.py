@@ -122,6 +122,22 @@ def _pair_gradient_sum(pos, phi, kind, start, nbr, i, offset, re, kernel, includ
     return gx, gy
 
 
+@njit(cache=True)
+def _neighbourhood_minimum(pos, phi, kind, start, nbr, i, re, include_dummy):
+    """min of phi over i and its neighbours within re (the reference pressure p_hat_i of
+    Koshizuka & Oka's stabilised Eq. (3))."""
+    ref = phi[i]
+    for k in range(start[i], start[i + 1]):
+        j = nbr[k]
+        if kind[j] == DUMMY and not include_dummy:
+            continue
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        if dx * dx + dy * dy < re * re:
+            ref = min(ref, phi[j])
+    return ref
+
+
 @njit(cache=True, parallel=True)
 def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_min, include_dummy, out,
                         wall_axis=None):  # Eq. (3)
@@ -134,23 +150,21 @@ def gradient_difference(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_
     for i in prange(n_rows):
         ref = phi[i]
         if use_min:
-            for k in range(start[i], start[i + 1]):
-                j = nbr[k]
-                if kind[j] == DUMMY and not include_dummy:
-                    continue
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                if dx * dx + dy * dy < re * re:
-                    ref = min(ref, phi[j])
+            ref = _neighbourhood_minimum(pos, phi, kind, start, nbr, i, re, include_dummy)
         gx, gy = _pair_gradient_sum(pos, phi, kind, start, nbr, i, -ref, re, kernel, include_dummy, wall_axis)
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 
 
 @njit(cache=True, parallel=True)
-def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, include_dummy, out,
+def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, use_min, include_dummy, out,
                           wall_axis=None):  # Eq. (4)
     """<grad phi>_i = D / n0 sum_j (phi_j + phi_i) / r^2 (r_j - r_i) W: pairwise symmetric, repulsive.
+
+    With ``use_min`` both pressures are taken relative to the neighbourhood minimum p_hat_i:
+    sum_j (phi_j + phi_i - 2 p_hat_i) ..., still repulsive (every term >= 0), the same gradient for
+    a linear field, but the repulsion is set by the pressure differences within re instead of the
+    pressure itself (see docs/mps.md, the free-sloshing period).
 
     Over fluid and wall neighbours, and dummy ones with ``include_dummy``: without them the phi_i
     sum is lopsided next to a wall (the dummy row 2 l0 behind the first fluid row is missing) and
@@ -160,7 +174,10 @@ def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, in
     the wall-normal part of a wall or dummy neighbour's term (:func:`smooth_wall_axes`).
     """
     for i in prange(n_rows):
-        gx, gy = _pair_gradient_sum(pos, phi, kind, start, nbr, i, phi[i], re, kernel, include_dummy, wall_axis)
+        offset = phi[i]
+        if use_min:
+            offset = phi[i] - 2.0 * _neighbourhood_minimum(pos, phi, kind, start, nbr, i, re, include_dummy)
+        gx, gy = _pair_gradient_sum(pos, phi, kind, start, nbr, i, offset, re, kernel, include_dummy, wall_axis)
         out[i, 0] = DIM / n0 * gx
         out[i, 1] = DIM / n0 * gy
 

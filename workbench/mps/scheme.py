@@ -79,7 +79,8 @@ def gradient_eq3(f: Fields, p: np.ndarray, prm: Parameters) -> np.ndarray:  # Eq
 def gradient_eq4(f: Fields, p: np.ndarray, prm: Parameters) -> np.ndarray:  # Eq. (4)
     out = np.zeros((f.n_fluid, 2))
     op.gradient_conservative(f.pos, p, f.kind, f.start, f.nbr, f.n_fluid, prm.lattice.re_n, prm.kernel,
-                             prm.lattice.n0, prm.dummy_in_gradient, out, prm.wall_axis)
+                             prm.lattice.n0, prm.gradient_min_reference, prm.dummy_in_gradient, out,
+                             prm.wall_axis)
     return out
 
 

@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 from ..case import Case
 from ..errors import SolverFailure
 from ..motion import TankMotion
+from ..results import ProbeSampler
 from . import operators as op
 from .kernels import lattice_constants
 from .neighbours import VerletLists
@@ -38,6 +39,9 @@ from .output import write_snapshot
 from .particles import DUMMY, WALL, build_particles
 from .ppe import PressureSolver
 from .scheme import WATER_COMPRESSIBILITY, Fields, Parameters, Scheme, surface_flags
+
+#: per-run table of the fluid's centre of mass at the probe times
+CENTRE_OF_MASS = "centre_of_mass.csv"
 
 
 @dataclass
@@ -281,6 +285,11 @@ class Simulation:
 
     # ---- the run --------------------------------------------------------------------------------
 
+    def fluid_centre_of_mass(self) -> np.ndarray:
+        """Mean position of the fluid particles (tank frame): a smooth record of the sloshing
+        (mode 1 moves it sideways), free of the particle noise of the wall pressures."""
+        return self.pos[: self.nf].mean(axis=0) if self.nf else np.full(2, np.nan)
+
     def snapshot(self, run_dir, t: float) -> None:
         surf = np.zeros(self.N, np.int8)
         surf[: self.nr] = self.surface
@@ -295,38 +304,44 @@ class Simulation:
         t, step = 0.0, 0
         self.initial_pressure(0.0)
         run_dir.sampler.push(0.0, self.probe_values())
+        centre = ProbeSampler(case.run.sample_times, ["x_m", "y_m"])
+        centre.push(0.0, self.fluid_centre_of_mass())
         if pending_snaps and pending_snaps[0] <= 0.0:
             self.snapshot(run_dir, 0.0)
             pending_snaps.pop(0)
         ppe_its = []
         wall0 = time.perf_counter()
-        while t < end - 1e-12:
-            next_event = next(e for e in events if e > t + 1e-12)
-            dt = self.choose_dt(t, next_event)
-            if dt < self.s["dt_min"]:
-                raise SolverFailure(f"time step collapsed to {dt:.3g} s (max speed "
-                                    f"{self.max_speed_seen:.3g} m/s, {self.nf} fluid particles)", time=t, step=step)
-            t0 = time.perf_counter()
-            self.lists.update(self.pos)
-            t0 = self.timers.add("neighbours", t0)
-            self.explicit_step(t, dt)
-            t0 = self.timers.add("explicit", t0)
-            self.lists.update(self.pos)
-            t0 = self.timers.add("neighbours", t0)
-            if self.s["collision"]:
-                self.collision_step(dt)
-                t0 = self.timers.add("collisions", t0)
-            ppe_its.append(self.pressure_step(dt, t + dt, step + 1))
-            t0 = time.perf_counter()
-            t = next_event if abs(t + dt - next_event) < 1e-12 else t + dt
-            step += 1
-            self.dt_history.append(dt)
-            self.check(t, step)
-            run_dir.sampler.push(t, self.probe_values())
-            self.timers.add("other", t0)
-            while pending_snaps and pending_snaps[0] <= t + 1e-12:
-                self.snapshot(run_dir, pending_snaps.pop(0))
-            progress.update(t, info=f"dt={dt:.2e} step={step} ppe_it={ppe_its[-1]}")
+        try:
+            while t < end - 1e-12:
+                next_event = next(e for e in events if e > t + 1e-12)
+                dt = self.choose_dt(t, next_event)
+                if dt < self.s["dt_min"]:
+                    raise SolverFailure(f"time step collapsed to {dt:.3g} s (max speed "
+                                        f"{self.max_speed_seen:.3g} m/s, {self.nf} fluid particles)", time=t, step=step)
+                t0 = time.perf_counter()
+                self.lists.update(self.pos)
+                t0 = self.timers.add("neighbours", t0)
+                self.explicit_step(t, dt)
+                t0 = self.timers.add("explicit", t0)
+                self.lists.update(self.pos)
+                t0 = self.timers.add("neighbours", t0)
+                if self.s["collision"]:
+                    self.collision_step(dt)
+                    t0 = self.timers.add("collisions", t0)
+                ppe_its.append(self.pressure_step(dt, t + dt, step + 1))
+                t0 = time.perf_counter()
+                t = next_event if abs(t + dt - next_event) < 1e-12 else t + dt
+                step += 1
+                self.dt_history.append(dt)
+                self.check(t, step)
+                run_dir.sampler.push(t, self.probe_values())
+                centre.push(t, self.fluid_centre_of_mass())
+                self.timers.add("other", t0)
+                while pending_snaps and pending_snaps[0] <= t + 1e-12:
+                    self.snapshot(run_dir, pending_snaps.pop(0))
+                progress.update(t, info=f"dt={dt:.2e} step={step} ppe_it={ppe_its[-1]}")
+        finally:  # also after a failure: the centre of mass up to it
+            run_dir.write_table(CENTRE_OF_MASS, centre.frame())
         wall = time.perf_counter() - wall0
         dts = np.array(self.dt_history) if self.dt_history else np.zeros(1)
         its = np.array(ppe_its) if ppe_its else np.zeros(1)
