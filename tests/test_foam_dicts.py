@@ -37,10 +37,27 @@ def numbers(text: str) -> np.ndarray:
     return np.array([float(x) for x in NUMBER.findall(text)])
 
 
-def render(tmp_path, motion, **kw):
+def render(tmp_path, motion, frame="auto", **kw):
     case = make_case(motion, **kw)
-    settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4})
+    settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4, "frame": frame})
     return case, render_case(case, settings, tmp_path, processes=2)
+
+
+def acceleration_rows(path) -> np.ndarray:
+    """tabulatedAccelerationSource's table as rows (t, ax, ay, az, Wx, Wy, Wz, dWx, dWy, dWz)."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("//")]
+    rows = numbers("\n".join(lines[2:])).reshape(-1, 10)
+    assert len(rows) == int(lines[0]) and lines[1] == "("
+    return rows
+
+
+def openfoam_body_force(row: np.ndarray, points: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """What v1912's tabulatedAccelerationSource adds per unit mass for fluid at rest in the mesh:
+    (g - a) - dOmega/dt x r - Omega x (Omega x r), r from the mesh origin (written out here from
+    its source, independently of the workbench's AccelerationTable)."""
+    a, w, dw = row[1:3], row[6], row[9]
+    zxr = np.stack([-points[:, 1], points[:, 0]], axis=-1)
+    return g - a - dw * zxr + w**2 * points
 
 
 def check_common(case, rc, d):
@@ -103,7 +120,7 @@ def test_sway_dictionaries(tmp_path):
 
 
 def test_roll_dictionaries_and_table(tmp_path):
-    case, rc = render(tmp_path, ROLL)
+    case, rc = render(tmp_path, ROLL, frame="lab")
     check_common(case, rc, tmp_path)
     dm = tmp_path / "constant/dynamicMeshDict"
     assert entry(dm, "solidBodyMotionFunction") == "tabulated6DoFMotion"
@@ -120,14 +137,52 @@ def test_roll_dictionaries_and_table(tmp_path):
     assert rows[0, 0] < 0 and rows[-1, 0] > case.run.end_time
     peak = np.abs(rows[:, 6]).max()
     assert peak == pytest.approx(ROLL["amplitude"], rel=1e-4)
-    # auto momentum convection: first-order upwind for a rotating tank (docs/openfoam.md)
+    # on a rotating mesh auto momentum convection is first-order upwind (docs/openfoam.md)
     assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss upwind"
+
+
+@pytest.mark.parametrize("motion", [ROLL, SWAY], ids=["roll", "sway"])
+def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
+    """The tank frame (the default for a rotating tank, settable for any): a static mesh at the
+    tank's coordinates, the fluid at rest in it, and a table whose body force, as OpenFOAM applies
+    it, is motion.py's tank-frame body force everywhere in the tank to round-off."""
+    case, rc = render(tmp_path, motion, frame="auto" if motion is ROLL else "tank")
+    check_common(case, rc, tmp_path)
+    assert rc.frame == "tank" and rc.motion_kind == "static"
+    assert entry(tmp_path / "constant/dynamicMeshDict", "dynamicFvMesh") == "staticFvMesh"
+    assert np.allclose(numbers(entry(tmp_path / "0/U", "internalField")), 0.0, rtol=0, atol=0)
+    fv = tmp_path / "constant/fvOptions"
+    assert entry(fv, "tankMotion/type") == "tabulatedAccelerationSource"
+    table = tmp_path / "constant" / entry(fv, "tankMotion/timeDataFileName").split("/")[-1].strip('"')
+    rows = acceleration_rows(table)
+    assert rows[0, 0] < 0 and rows[-1, 0] > case.run.end_time
+    assert np.all(rows[:, [3, 4, 5, 7, 8]] == 0.0)  # in-plane acceleration, rotation about z
+    tm = TankMotion.from_case(case)
+    g = np.array([0.0, -case.gravity])
+    L, H = case.tank.length, case.tank.height
+    pts = np.array([[0, 0], [L, 0], [L, H], [0, H], [0.37 * L, 0.61 * H]])
+    for row in rows[1::97]:
+        expected = tm.body_force(pts, row[0])
+        assert np.allclose(openfoam_body_force(row, pts, g), expected, rtol=0, atol=1e-12), row[0]
+    # the second-order momentum scheme: no rotating mesh
+    assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss linearUpwind grad(U)"
+
+
+def test_lab_frame_has_no_body_force_and_frame_is_checked(tmp_path):
+    case, rc = render(tmp_path, SWAY)
+    assert rc.frame == "lab" and rc.acceleration is None
+    r = subprocess.run(["foamDictionary", str(tmp_path / "constant/fvOptions"), "-keywords"], env=openfoam_env(),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.split() == ["FoamFile"]
+    with pytest.raises(InputError, match="frame.*auto \\| lab \\| tank"):
+        OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "frame": "ship"})
 
 
 def test_momentum_convection_setting_overrides_auto_and_rejects_unknown_schemes(tmp_path):
     case = make_case(ROLL)
     solver = OpenFOAMSolver()
-    settings = solver.resolve_settings(case, {"resolution": 0.02, "momentum_convection": "linearUpwind"})
+    settings = solver.resolve_settings(case, {"resolution": 0.02, "momentum_convection": "linearUpwind",
+                                              "frame": "lab"})
     render_case(case, settings, tmp_path, processes=1)
     assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss linearUpwind grad(U)"
     with pytest.raises(InputError, match="momentum_convection.*linearUpwind \\| upwind \\| auto"):

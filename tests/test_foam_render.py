@@ -220,8 +220,9 @@ def test_render_sway_case_carries_the_case_values(tmp_path):
 
 
 def test_render_roll_case_writes_rigid_rotation_and_table(tmp_path):
+    """On the rotating mesh (frame = lab; the default for a roll is the tank frame)."""
     case = make_case(ROLL)
-    settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.05})
+    settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.05, "frame": "lab"})
     rc = render_case(case, settings, tmp_path)
     assert "tabulated6DoFMotion" in (tmp_path / "constant" / "dynamicMeshDict").read_text()
     assert (tmp_path / "constant" / "tankMotion.dat").is_file()
@@ -235,7 +236,7 @@ def test_settings_are_checked():
     case = load_case("case1")
     solver = OpenFOAMSolver()
     for key, value in (("max_courant", 0.0), ("processes", -1), ("n_correctors", 0), ("resolution", -0.01),
-                       ("template", "no-such-template")):
+                       ("template", "no-such-template"), ("frame", "ship")):
         with pytest.raises(InputError, match=key if key != "template" else "template"):
             solver.resolve_settings(case, {key: value})
     with pytest.raises(InputError, match="resolution"):

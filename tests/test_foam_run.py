@@ -3,7 +3,8 @@
 - Case 1 sway at 20 mm for 0.5 s, serial: P1 is hydrostatic rho g (h - y) before the first impact,
   and P1, P3 follow linear sloshing theory (the `linear` solver) while the motion is still small;
   the free surface is in the tank frame and holds the water's area; the mesh moved as motion.py says.
-- A roll case in parallel (decomposePar, mpirun, reconstructPar) follows linear theory too.
+- A roll case in parallel (decomposePar, mpirun, reconstructPar) follows linear theory too, in the
+  tank frame (the default for rotation) and on a rotating mesh.
 - A water column (dam break) starts with its exact volume and keeps it.
 - A broken template value fails the run with FOAM's message and keeps the logs.
 """
@@ -115,15 +116,22 @@ def test_sway_snapshots_in_tank_frame(sway_run):
     assert np.allclose(grid.bounds[:4], [0, case.tank.length, 0, case.tank.height], atol=1e-6)
 
 
-def test_roll_in_parallel_follows_linear_theory(tmp_path):
+@pytest.mark.parametrize("frame", ["tank", "lab"])
+def test_roll_in_parallel_follows_linear_theory(tmp_path, frame):
+    """Both frames: the tank frame (the default for a rotating tank: static mesh, the motion as
+    body forces) and the lab frame (the mesh rotates with the tank)."""
     case = make_case(ROLL, probes=[{"name": "P1", "x": 0.0, "y": 0.05}, {"name": "P2", "x": 1.0, "y": 0.05}],
                      end_time=0.3, snapshots=(0.3,))
-    rec = run_case(case, "openfoam", {"resolution": 0.025, "processes": 2}, runs_root=tmp_path,
+    rec = run_case(case, "openfoam", {"resolution": 0.025, "processes": 2, "frame": frame}, runs_root=tmp_path,
                    show_progress=False).record
     assert rec.complete, rec.meta.get("error")
     d = rec.meta["details"]
-    assert d["processes"] == 2 and d["motion_function"] == "tabulated6DoFMotion"
-    assert d["mesh_motion_max_error_m"] < 1e-6
+    assert d["processes"] == 2 and d["frame"] == frame
+    if frame == "tank":
+        assert d["motion_function"] == "staticFvMesh" and d["body_force"] == "tabulatedAccelerationSource"
+    else:
+        assert d["motion_function"] == "tabulated6DoFMotion"
+        assert d["mesh_motion_max_error_m"] < 1e-6
     assert (rec.path / "log.decomposePar").is_file() and (rec.path / "log.reconstructPar").is_file()
     assert not list(rec.path.glob("processor*"))
     df = rec.probes()

@@ -98,6 +98,12 @@ class TankMotion:
     def from_case(cls, case: Case) -> "TankMotion":
         return cls(case.motion, case.tank, case.gravity)
 
+    @classmethod
+    def at_rest(cls, case: Case) -> "TankMotion":
+        """The case's tank without motion: the frame map of a solver that works in the tank frame
+        (tank and lab coordinates coincide)."""
+        return cls(MotionSpec(type="none"), case.tank, case.gravity)
+
     # ---- the three scalar histories and their derivatives ------------------------------------
 
     def _histories(self, t: np.ndarray, nu: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

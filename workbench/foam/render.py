@@ -6,6 +6,8 @@ Everything the OpenFOAM case needs that depends on the Case is computed here, in
 - the motion: ``oscillatingLinearMotion`` for sway (amplitude (A 0 0), omega = 2 pi / T), else
   ``tabulated6DoFMotion`` with a table sampled from :class:`~workbench.motion.TankMotion` so finely
   that OpenFOAM's Catmull-Rom interpolation of it stays within ``TABLE_TOLERANCE`` of the spline;
+  or, in the tank frame (the default for a rotating tank, :func:`frame_for`), a static mesh and a
+  ``tabulatedAccelerationSource`` table whose body force is motion.py's at every point;
 - the initial water as exact cell area fractions of the case's boxes, and the initial velocity
   (the tank's own velocity field at t = 0: fluid at rest relative to the tank);
 - the wall probes: two wall faces bracketing each case probe (patchProbes samples face values);
@@ -44,6 +46,8 @@ AIR_VISCOSITY = 1.48e-5
 #: the motion table's interpolation must reproduce motion.py this closely (m, at the tank corners)
 TABLE_TOLERANCE = 1e-7
 TABLE_FILE = "tankMotion.dat"
+#: tank-frame runs: the table of tabulatedAccelerationSource (constant/)
+ACCELERATION_FILE = "tankAcceleration.dat"
 #: pressure pinned in the reference (ullage) cell; probes subtract it (Pa)
 P_REF = 0.0
 
@@ -306,6 +310,65 @@ def _pose_apply(points0: np.ndarray, cofg: np.ndarray, translation: np.ndarray, 
     return cofg + translation[:, None, :] + rot
 
 
+#: where interFoam solves: "lab" = a mesh that moves with the tank (solidBody), "tank" = a static
+#: mesh in the tank frame with the motion as body forces (tabulatedAccelerationSource); "auto" =
+#: tank for a tank that rotates, lab for one that only translates (frame_for)
+FRAMES = ("auto", "lab", "tank")
+
+
+def frame_for(setting: str, motion: TankMotion) -> str:
+    """The frame interFoam solves in for the ``frame`` setting.
+
+    auto: the tank frame for a tank that rotates. Why: v1912's interFoam on a rotating mesh grows
+    an odd-even mode of the velocity by a fixed factor per time step (about 1.2 at 5 mm, whatever
+    deltaT) from the first steps on, with air only, water only or without gravity, with any
+    convection scheme, and until the time step collapses (SPHERIC Test 10: t = 0.51 s at 5 mm).
+    pimpleFoam on the same rotating mesh does not, and interFoam in the tank frame runs the record
+    through (docs/openfoam.md). A translating tank keeps the moving mesh, whose motion a test checks
+    point by point against motion.py.
+    """
+    if setting == "auto":
+        return "tank" if motion.rotates else "lab"
+    return setting
+
+
+@dataclass
+class AccelerationTable:
+    """tabulatedAccelerationSource's table: per time, (a, Omega, dOmega/dt) in the tank frame.
+
+    OpenFOAM adds, per unit mass, (g - a) - dOmega/dt x r - Omega x (Omega x r) - 2 Omega x U
+    with r measured from the mesh origin (the tank's inner bottom-left corner) and U relative to
+    the mesh; ``a`` is chosen so that this equals motion.py's tank-frame body force at every r:
+    a = g - f(r = 0, U = 0) (the rotation terms are linear in r, so the origin fixes them all).
+    """
+
+    times: np.ndarray
+    acceleration: np.ndarray  # (n, 2) m/s^2
+    omega: np.ndarray  # (n,) rad/s about +z
+    omega_dot: np.ndarray  # (n,) rad/s^2
+    step: float
+
+    def text(self) -> str:
+        rows = "\n".join(
+            f"({t:.17g} (({ax:.17g} {ay:.17g} 0) (0 0 {w:.17g}) (0 0 {dw:.17g})))"
+            for t, (ax, ay), w, dw in zip(self.times, self.acceleration, self.omega, self.omega_dot))
+        return ("// t  ((a) (Omega) (dOmega/dt)), tank frame; a = g - motion.py's body force at the mesh origin\n"
+                f"{len(self.times)}\n(\n{rows}\n)\n")
+
+
+def build_acceleration_table(motion: TankMotion, gravity: np.ndarray, end_time: float,
+                             step: float = 1e-3) -> AccelerationTable:
+    """motion.py's body force sampled every ``step`` (OpenFOAM interpolates linearly: at 1 ms the
+    error of a 1.6 s roll is ~ (omega step)^2 / 8 = 2e-6 of the force), from one step before t = 0
+    to one after ``end_time``; the row before t = 0 repeats t = 0 (the motion starts there)."""
+    n = int(math.ceil(end_time / step)) + 1
+    times = np.arange(-1, n + 1) * step
+    tt = np.maximum(times, 0.0)
+    f0 = motion.body_force(np.zeros(2), tt)  # (n, 2): r = 0, fluid at rest
+    return AccelerationTable(times, gravity[None, :] - f0, np.asarray(motion.angular_velocity(tt), float),
+                             np.asarray(motion.angular_acceleration(tt), float), step)
+
+
 def motion_kind(case: Case) -> str:
     m = case.motion
     if m.type == "none":
@@ -339,6 +402,8 @@ class RenderedCase:
     template: Path
     template_sha256: str
     momentum_scheme: str  # the div(rhoPhi,U) entry written (momentum_scheme_for)
+    frame: str = "lab"  # "lab" (moving mesh) or "tank" (static mesh, body forces): frame_for
+    acceleration: AccelerationTable | None = None  # the tank frame's table
     files: list[str] = field(default_factory=list)
 
     @property
@@ -382,18 +447,15 @@ def _jinja_env(root: Path) -> jinja2.Environment:
 MOMENTUM_CONVECTION = {"linearUpwind": "Gauss linearUpwind grad(U)", "upwind": "Gauss upwind", "auto": None}
 
 
-def momentum_scheme_for(setting: str, motion: TankMotion) -> str:
+def momentum_scheme_for(setting: str, motion: TankMotion, frame: str = "lab") -> str:
     """The div(rhoPhi,U) entry for the ``momentum_convection`` setting.
 
-    auto: second order (linearUpwind) for a tank that only translates; first-order upwind for a tank
-    that rotates. Why: in every rolling run tried (SPHERIC Test 10's table and a 4 deg sinusoidal
-    roll, 10 and 7.5 mm cells) an air vortex in the ullage grows step by step, in step with the
-    Courant number, until the time step collapses (t = 2.0-2.4 s) with linearUpwind and with five
-    other second-order schemes (linearUpwindV, vanLeerV, limitedLinear(V), cellLimited gradients),
-    while upwind runs through; details in docs/openfoam.md.
+    auto: second order (linearUpwind), except on a rotating mesh (a rotating tank forced into the
+    lab frame with ``frame = lab``), where first-order upwind postpones the instability that
+    frame_for describes (SPHERIC Test 10 at 10 mm: from t = 2.29 to 4.91 s; docs/openfoam.md).
     """
     if setting == "auto":
-        setting = "upwind" if motion.rotates else "linearUpwind"
+        setting = "upwind" if (frame == "lab" and motion.rotates) else "linearUpwind"
     return MOMENTUM_CONVECTION[setting]
 
 
@@ -406,13 +468,19 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
     root = template_dir(settings["template"])
     mesh = FoamMesh.for_case(case, settings["resolution"])
     motion = TankMotion.from_case(case)
-    kind = motion_kind(case)
+    frame = frame_for(settings["frame"], motion)
     end = case.run.end_time
+    gravity = np.array([0.0, -case.gravity])
+    # the tank frame: a static mesh at the tank's own coordinates, the motion in the body force
+    mesh_motion = TankMotion.at_rest(case) if frame == "tank" else motion
+    kind = "static" if frame == "tank" else motion_kind(case)
     moved_start = kind == "tabulated" and not at_rest_at_start(motion)
     table = build_motion_table(motion, case, end) if kind == "tabulated" else None
+    acceleration = (build_acceleration_table(motion, gravity, end, min(1e-3, case.run.probe_interval))
+                    if frame == "tank" and case.motion.type != "none" else None)
 
     def lab0(points):  # tank frame -> the undisplaced mesh (the pose at t = 0)
-        return motion.tank_to_lab(np.asarray(points, dtype=float), 0.0)
+        return mesh_motion.tank_to_lab(np.asarray(points, dtype=float), 0.0)
 
     probes = wall_probes(case, mesh)
     groups: dict[str, dict] = {}
@@ -422,14 +490,14 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
     ullage_tank = ullage_points(mesh)
 
     centres = mesh.cell_centres()
-    u0 = motion.tank_point_velocity(centres, 0.0)
+    u0 = mesh_motion.tank_point_velocity(centres, 0.0)
     if np.allclose(u0, u0[0], rtol=0, atol=1e-15):
         initial_velocity = f"uniform {foam_vector(u0[0])}"
         velocity_note = f"uniform {foam_vector(u0[0])} m/s"
     else:
         initial_velocity = foam_vector_list(u0)
         velocity_note = "rigid-body velocity of the tank at each cell centre"
-    wall_velocity = motion.velocity(0.0)
+    wall_velocity = mesh_motion.velocity(0.0)
 
     snaps = []
     for k, t in enumerate(case.run.snapshot_times):
@@ -438,9 +506,8 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
         snaps.append({"name": f"snapshot{k}", "time": t, "time_end": t + 0.25 * min(
             [case.run.probe_interval] + [abs(t - s) for s in case.run.snapshot_times if s != t])})
 
-    g = np.array([0.0, -case.gravity])
-    momentum_scheme = momentum_scheme_for(settings["momentum_convection"], motion)
-    mctx: dict[str, Any] = {"kind": kind}
+    momentum_scheme = momentum_scheme_for(settings["momentum_convection"], motion, frame)
+    mctx: dict[str, Any] = {"kind": kind, "frame": frame}
     if kind == "oscillatingLinear":
         mctx.update(amplitude=(case.motion.amplitude, 0.0), omega=2.0 * math.pi / case.motion.period)
     elif kind == "tabulated":
@@ -466,7 +533,9 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
         "p_ref": P_REF,
         "motion": mctx,
         "motion_description": motion.describe(),
-        "gravity_vector": g,
+        "acceleration": (None if acceleration is None else
+                         {"file": ACCELERATION_FILE, "rows": len(acceleration.times), "step": acceleration.step}),
+        "gravity_vector": gravity,
         "water_rho": case.fluid.density, "water_nu": case.fluid.kinematic_viscosity,
         "air_rho": AIR_DENSITY, "air_nu": AIR_VISCOSITY,
         "surface_tension": settings["surface_tension"],
@@ -492,10 +561,14 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
     if table is not None:
         (dest / "constant" / TABLE_FILE).write_text(table.text(), encoding="utf-8")
         written.append(f"constant/{TABLE_FILE}")
+    if acceleration is not None:
+        (dest / "constant" / ACCELERATION_FILE).write_text(acceleration.text(), encoding="utf-8")
+        written.append(f"constant/{ACCELERATION_FILE}")
     return RenderedCase(path=dest, mesh=mesh, probes=probes, ullage=ullage_tank, motion_kind=kind,
                         initial_pose_moved=moved_start, table=table,
                         snapshot_times=tuple(s["time"] for s in snaps), template=root,
-                        template_sha256=template_hash(root), momentum_scheme=momentum_scheme, files=written)
+                        template_sha256=template_hash(root), momentum_scheme=momentum_scheme, frame=frame,
+                        acceleration=acceleration, files=written)
 
 
 # --------------------------------------------------------------------------------------------

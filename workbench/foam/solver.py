@@ -45,7 +45,7 @@ from ..solver import Solver, SolverResult
 from ..threads import idle_cores
 from . import readback
 from .execute import FoamCommand, InterFoamLog, available_cores, require_openfoam
-from .render import (DEFAULT_TEMPLATE, MOMENTUM_CONVECTION, FoamMesh, RenderedCase, move_points_to_start_pose,
+from .render import (DEFAULT_TEMPLATE, FRAMES, MOMENTUM_CONVECTION, FoamMesh, RenderedCase, move_points_to_start_pose,
                      render_case, template_dir, template_hash, write_initial_water)
 
 #: mesh points must follow motion.py this closely (m)
@@ -68,7 +68,10 @@ class OpenFOAMSolver(Solver):
         "template": "template tree: a name under foam_cases/ or the path of your own tree",
         "timeout": "wall-time limit for interFoam in s (0 = none); a run that exceeds it fails",
         "momentum_convection": ("div(rhoPhi,U): linearUpwind (second order), upwind (first order) or auto = "
-                                "linearUpwind for a translating tank, upwind for a rotating one (docs/openfoam.md)"),
+                                "linearUpwind, except upwind on a rotating mesh (frame = lab with a rolling tank)"),
+        "frame": ("where interFoam solves: lab = a mesh moving with the tank, tank = a static mesh with the "
+                  "motion as body forces (tabulatedAccelerationSource), auto = tank for a rotating tank, "
+                  "lab for a translating one (docs/openfoam.md)"),
     }
 
     def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
@@ -84,6 +87,7 @@ class OpenFOAMSolver(Solver):
             "template": DEFAULT_TEMPLATE,
             "timeout": 0.0,
             "momentum_convection": "auto",
+            "frame": "auto",
         }
 
     def resolve_settings(self, case: Case, overrides: dict[str, Any] | None = None,
@@ -112,6 +116,9 @@ class OpenFOAMSolver(Solver):
         processes = settings["processes"] or idle_cores(available_cores())
         path = run_dir.path
         rc = render_case(case, settings, path, processes=processes)
+        # how the mesh moves: with the tank (lab frame) or not at all (tank frame); the probes'
+        # gauge reference always uses the tank-frame body force of the real motion
+        mesh_motion = motion if rc.frame == "lab" else TankMotion.at_rest(case)
         (path / readback.FOAM_FILE).touch()
         phases: dict[str, float] = {}
 
@@ -152,12 +159,12 @@ class OpenFOAMSolver(Solver):
         motion_error = 0.0
         for t in wanted:
             if t > 0:
-                motion_error = max(motion_error, readback.mesh_motion_error(rc, motion, t))
+                motion_error = max(motion_error, readback.mesh_motion_error(rc, mesh_motion, t))
         if motion_error > MESH_MOTION_TOLERANCE:
             raise SolverFailure(f"the mesh moved up to {motion_error:.3g} m away from motion.py's tank position "
                                 f"(allowed {MESH_MOTION_TOLERANCE:g} m)")
         for t in case.run.snapshot_times:
-            _write_snapshot(rc, motion, run_dir, t)
+            _write_snapshot(rc, mesh_motion, run_dir, t)
         phases["readback"] = time.perf_counter() - t0
 
         return SolverResult(
@@ -188,6 +195,8 @@ def _check_settings(s: dict) -> None:
         bad("surface_tension", f"must be >= 0, got {s['surface_tension']!r}", "sigma in N/m, >= 0")
     if not s["timeout"] >= 0:
         bad("timeout", f"must be >= 0, got {s['timeout']!r}", "seconds, 0 = no limit")
+    if s["frame"] not in FRAMES:
+        bad("frame", f"unknown frame {s['frame']!r}", " | ".join(FRAMES))
     if s["momentum_convection"] not in MOMENTUM_CONVECTION:
         bad("momentum_convection", f"unknown scheme {s['momentum_convection']!r}", " | ".join(MOMENTUM_CONVECTION))
     if not (isinstance(s["resolution"], float) and s["resolution"] > 0 and math.isfinite(s["resolution"])):
@@ -239,6 +248,7 @@ def _details(rc: RenderedCase, settings: dict, processes: int, log: InterFoamLog
         "processes": processes,
         "time_steps": log.steps,
         "mesh": {"nx": rc.mesh.nx, "ny": rc.mesh.ny, "dx": rc.mesh.dx, "dy": rc.mesh.dy},
+        "frame": rc.frame,
         "motion_function": {"static": "staticFvMesh", "oscillatingLinear": "oscillatingLinearMotion",
                             "tabulated": "tabulated6DoFMotion"}[rc.motion_kind],
         "mesh_motion_max_error_m": motion_error,
@@ -252,6 +262,9 @@ def _details(rc: RenderedCase, settings: dict, processes: int, log: InterFoamLog
         **readback.ullage_summary(rc),
         **water,
     }
+    if rc.acceleration is not None:
+        d.update(body_force="tabulatedAccelerationSource", acceleration_table_step_s=rc.acceleration.step,
+                 acceleration_table_rows=len(rc.acceleration.times))
     if rc.table is not None:
         d.update(motion_table_step_s=rc.table.step, motion_table_rows=len(rc.table.times),
                  motion_table_max_error_m=rc.table.max_error, initial_pose_moved=rc.initial_pose_moved)
@@ -275,7 +288,10 @@ def mesh_motion_check(case: Case, dest, times, resolution: float = 0.05, delta_t
     case = replace(case, run=replace(case.run, end_time=end, snapshot_times=tuple(times)))
     case = case.with_end_time(end)
     solver = OpenFOAMSolver()
-    settings = solver.resolve_settings(case, {"resolution": resolution, "max_delta_t": delta_t, "processes": 1})
+    # the lab frame's moving mesh is what this checks (a rotating tank would otherwise get the
+    # static tank-frame mesh by default)
+    settings = solver.resolve_settings(case, {"resolution": resolution, "max_delta_t": delta_t, "processes": 1,
+                                              "frame": "lab"})
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     rc = render_case(case, settings, dest, initial_delta_t=delta_t)
