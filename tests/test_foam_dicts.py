@@ -141,19 +141,44 @@ def test_roll_dictionaries_and_table(tmp_path):
     assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss upwind"
 
 
-@pytest.mark.parametrize("motion", [ROLL, SWAY], ids=["roll", "sway"])
+def table_case(tmp_path):
+    """A table motion that translates and rotates about an off-corner pivot and does not start at
+    rest (2 degrees, 1 cm at t = 0)."""
+    from test_foam_motion import write_table
+    from workbench.case import case_from_dict
+
+    t = np.arange(0.0, 1.0001, 0.02)
+    write_table(tmp_path / "table.csv", t, 0.05 * np.sin(3 * t) + 0.01, 0.02 * (1 - np.cos(2 * t)),
+                5 * np.sin(2 * t) + 2.0)
+    raw = {"name": "tab", "tank": {"length": 1.0, "height": 0.5},
+           "fluid": {"density": 1000.0, "kinematic_viscosity": 1e-6}, "water": {"depth": 0.1},
+           "motion": {"type": "table", "table": "table.csv", "pivot": [0.3, 0.1]},
+           "probes": [{"name": "P1", "x": 0.0, "y": 0.05}],
+           "run": {"end_time": 0.9, "probe_interval": 0.001, "snapshot_times": [0.5]}}
+    return case_from_dict(raw, tmp_path / "tab.toml")
+
+
+@pytest.mark.parametrize("motion", ["roll", "sway", "table"])
 def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
     """The tank frame (the default for a rotating tank, settable for any): a static mesh at the
     tank's coordinates, the fluid at rest in it, and a table whose body force, as OpenFOAM applies
-    it, is motion.py's tank-frame body force everywhere in the tank to round-off."""
-    case, rc = render(tmp_path, motion, frame="auto" if motion is ROLL else "tank")
-    check_common(case, rc, tmp_path)
+    it, is motion.py's tank-frame body force everywhere in the tank to round-off (a roll, a sway
+    forced into the tank frame, a table that translates and rotates from off rest)."""
+    if motion == "table":
+        case = table_case(tmp_path)
+        settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4})
+        d = tmp_path / "case"
+        rc = render_case(case, settings, d, processes=2)
+    else:
+        d = tmp_path
+        case, rc = render(d, ROLL if motion == "roll" else SWAY, frame="auto" if motion == "roll" else "tank")
+        check_common(case, rc, d)
     assert rc.frame == "tank" and rc.motion_kind == "static"
-    assert entry(tmp_path / "constant/dynamicMeshDict", "dynamicFvMesh") == "staticFvMesh"
-    assert np.allclose(numbers(entry(tmp_path / "0/U", "internalField")), 0.0, rtol=0, atol=0)
-    fv = tmp_path / "constant/fvOptions"
+    assert entry(d / "constant/dynamicMeshDict", "dynamicFvMesh") == "staticFvMesh"
+    assert np.allclose(numbers(entry(d / "0/U", "internalField")), 0.0, rtol=0, atol=0)
+    fv = d / "constant/fvOptions"
     assert entry(fv, "tankMotion/type") == "tabulatedAccelerationSource"
-    table = tmp_path / "constant" / entry(fv, "tankMotion/timeDataFileName").split("/")[-1].strip('"')
+    table = d / "constant" / entry(fv, "tankMotion/timeDataFileName").split("/")[-1].strip('"')
     rows = acceleration_rows(table)
     assert rows[0, 0] < 0 and rows[-1, 0] > case.run.end_time
     assert np.all(rows[:, [3, 4, 5, 7, 8]] == 0.0)  # in-plane acceleration, rotation about z
@@ -165,7 +190,7 @@ def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
         expected = tm.body_force(pts, row[0])
         assert np.allclose(openfoam_body_force(row, pts, g), expected, rtol=0, atol=1e-12), row[0]
     # the second-order momentum scheme: no rotating mesh
-    assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss linearUpwind grad(U)"
+    assert entry(d / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss linearUpwind grad(U)"
 
 
 def test_lab_frame_has_no_body_force_and_frame_is_checked(tmp_path):
