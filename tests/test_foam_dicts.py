@@ -141,23 +141,6 @@ def test_roll_dictionaries_and_table(tmp_path):
     assert entry(tmp_path / "system/fvSchemes", "divSchemes/div(rhoPhi,U)") == "Gauss upwind"
 
 
-def table_case(tmp_path):
-    """A table motion that translates and rotates about an off-corner pivot and does not start at
-    rest (2 degrees, 1 cm at t = 0)."""
-    from test_foam_motion import write_table
-    from workbench.case import case_from_dict
-
-    t = np.arange(0.0, 1.0001, 0.02)
-    write_table(tmp_path / "table.csv", t, 0.05 * np.sin(3 * t) + 0.01, 0.02 * (1 - np.cos(2 * t)),
-                5 * np.sin(2 * t) + 2.0)
-    raw = {"name": "tab", "tank": {"length": 1.0, "height": 0.5},
-           "fluid": {"density": 1000.0, "kinematic_viscosity": 1e-6}, "water": {"depth": 0.1},
-           "motion": {"type": "table", "table": "table.csv", "pivot": [0.3, 0.1]},
-           "probes": [{"name": "P1", "x": 0.0, "y": 0.05}],
-           "run": {"end_time": 0.9, "probe_interval": 0.001, "snapshot_times": [0.5]}}
-    return case_from_dict(raw, tmp_path / "tab.toml")
-
-
 @pytest.mark.parametrize("motion", ["roll", "sway", "table"])
 def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
     """The tank frame (the default for a rotating tank, settable for any): a static mesh at the
@@ -165,6 +148,8 @@ def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
     it, is motion.py's tank-frame body force everywhere in the tank to round-off (a roll, a sway
     forced into the tank frame, a table that translates and rotates from off rest)."""
     if motion == "table":
+        from test_foam_motion import table_case
+
         case = table_case(tmp_path)
         settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4})
         d = tmp_path / "case"

@@ -34,18 +34,24 @@ def test_mesh_follows_motion_module(tmp_path, motion):
     assert max(errors.values()) < 1e-6, errors
 
 
-def test_table_with_translation_not_starting_at_rest(tmp_path):
+def table_case(tmp_path):
+    """A table motion that translates and rotates about an off-corner pivot (0.3, 0.1) and does
+    not start at rest (2 degrees and 1 cm at t = 0); 1 m x 0.5 m tank, 0.9 s."""
+    from workbench.case import case_from_dict
+
     t = np.arange(0.0, 1.0001, 0.02)
     write_table(tmp_path / "table.csv", t, 0.05 * np.sin(3 * t) + 0.01, 0.02 * (1 - np.cos(2 * t)),
                 5 * np.sin(2 * t) + 2.0)
-    from workbench.case import case_from_dict
-
     raw = {"name": "tab", "tank": {"length": 1.0, "height": 0.5},
            "fluid": {"density": 1000.0, "kinematic_viscosity": 1e-6}, "water": {"depth": 0.1},
            "motion": {"type": "table", "table": "table.csv", "pivot": [0.3, 0.1]},
            "probes": [{"name": "P1", "x": 0.0, "y": 0.05}],
            "run": {"end_time": 0.9, "probe_interval": 0.001}}
-    case = case_from_dict(raw, tmp_path / "tab.toml")
+    return case_from_dict(raw, tmp_path / "tab.toml")
+
+
+def test_table_with_translation_not_starting_at_rest(tmp_path):
+    case = table_case(tmp_path)
     errors = mesh_motion_check(case, tmp_path / "foam", [0.2, 0.9])
     assert max(errors.values()) < 1e-6, errors
     # the undisplaced mesh is the tank at t = 0: rotated 2 degrees and shifted 1 cm

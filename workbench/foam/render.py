@@ -403,6 +403,9 @@ class RenderedCase:
     template_sha256: str
     momentum_scheme: str  # the div(rhoPhi,U) entry written (momentum_scheme_for)
     frame: str = "lab"  # "lab" (moving mesh) or "tank" (static mesh, body forces): frame_for
+    #: how the mesh moves: the case's motion (lab frame) or none (tank frame); maps the mesh read
+    #: back to the tank frame
+    mesh_motion: TankMotion | None = None
     acceleration: AccelerationTable | None = None  # the tank frame's table
     files: list[str] = field(default_factory=list)
 
@@ -568,7 +571,7 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
                         initial_pose_moved=moved_start, table=table,
                         snapshot_times=tuple(s["time"] for s in snaps), template=root,
                         template_sha256=template_hash(root), momentum_scheme=momentum_scheme, frame=frame,
-                        acceleration=acceleration, files=written)
+                        mesh_motion=mesh_motion, acceleration=acceleration, files=written)
 
 
 # --------------------------------------------------------------------------------------------

@@ -116,9 +116,9 @@ class OpenFOAMSolver(Solver):
         processes = settings["processes"] or idle_cores(available_cores())
         path = run_dir.path
         rc = render_case(case, settings, path, processes=processes)
-        # how the mesh moves: with the tank (lab frame) or not at all (tank frame); the probes'
-        # gauge reference always uses the tank-frame body force of the real motion
-        mesh_motion = motion if rc.frame == "lab" else TankMotion.at_rest(case)
+        # the mesh moves with the tank (lab frame) or not at all (tank frame); the probes' gauge
+        # reference always uses the tank-frame body force of the real motion
+        mesh_motion = rc.mesh_motion
         (path / readback.FOAM_FILE).touch()
         phases: dict[str, float] = {}
 

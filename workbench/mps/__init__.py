@@ -111,9 +111,10 @@ class MPSSolver(Solver):
     settings_help = SETTINGS_HELP
     scheme: Scheme = PRESENT
     #: Eq. (4) as printed. Its repulsion is proportional to the pressure itself, which gives the
-    #: particle ensemble a shear stiffness of the order of the pressure: small-amplitude sloshing is
-    #: 30 % too fast at any spacing. ``min`` (relative to the neighbourhood minimum) removes most of
-    #: that but leaves a fluid at rest that never settles (docs/mps.md, the free-sloshing limitation)
+    #: particle ensemble a shear stiffness of the order of the pressure: the small-amplitude sloshing
+    #: period is 30 % short at 10 mm and 21 % at 6 mm. ``min`` (relative to the neighbourhood
+    #: minimum) removes most of that but leaves a fluid at rest that never settles (docs/mps.md, the
+    #: free-sloshing limitation)
     gradient_reference = "self"
     density_source_relaxation = 1.0
     #: Tanaka & Masunaga's (2010, the paper's ref. [13]) quasi-compressibility kappa (1/Pa), i.e. a
