@@ -50,3 +50,11 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture
 def runs_root(tmp_path):
     return tmp_path / "runs"
+
+
+@pytest.fixture(autouse=True)
+def _records_in_the_test_folder(tmp_path, monkeypatch):
+    """A command a test starts in a subprocess keeps its records (run costs, metrics history,
+    baselines: workbench.files.records_dir) in the test's own folder, never in the checkout's
+    reports/ (the package finds those from any working directory)."""
+    monkeypatch.setenv("WORKBENCH_RECORDS", str(tmp_path / "reports"))

@@ -255,7 +255,7 @@ def test_convergence_adds_two_coarser_grids_of_the_plan_s_level_set_run():
     assert [t.case.name for t in study] == ["spheric10", "spheric10"]
     fine = get_solver("levelset").default_settings(load_case("spheric10"), "quick")["resolution"]
     assert [t.overrides["resolution"] for t in study] == pytest.approx([2.25 * fine, 1.5 * fine])
-    assert validate_mod.convergence_grids(load_case("spheric10"), "quick")[-1] == fine
+    assert validate_mod.convergence_grids(load_case("spheric10"), "quick", "levelset")[-1] == fine
 
 
 def test_a_refusal_in_the_plan_is_one_readable_line():

@@ -61,3 +61,17 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 
 def atomic_write_csv(path: Path, df: pd.DataFrame, float_format: str = "%.6g") -> None:
     atomic_write_text(path, df.to_csv(index=False, float_format=float_format, lineterminator="\n"))
+
+
+def records_dir() -> Path:
+    """Where the project's records live (``history/`` with the run costs and the metrics history,
+    ``baselines/``): ``$WORKBENCH_RECORDS``, else the ``reports/`` folder of the checkout the package
+    runs from (so ``validate`` finds the recorded costs from any working directory), else
+    ``./reports`` (an installed package outside a checkout)."""
+    env = os.environ.get("WORKBENCH_RECORDS")
+    if env:
+        return Path(env)
+    checkout = Path(__file__).resolve().parent.parent
+    if (checkout / "pyproject.toml").is_file() and (checkout / "reports").is_dir():
+        return checkout / "reports"
+    return Path("reports")

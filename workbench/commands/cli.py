@@ -125,7 +125,14 @@ def cmd_validate(args) -> int:
                     report_dir=Path(args.report) if args.report else None, force=args.force,
                     verification=not args.no_verification, update_baseline=args.update_baseline,
                     dry_run=args.dry_run, jobs=_jobs(args.jobs), scheduler=args.scheduler,
-                    convergence=args.convergence)
+                    convergence=args.convergence, ensemble=_members(args.ensemble))
+
+
+def _members(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise InputError(None, "--ensemble", f"{text!r} is not a number of members", "an integer >= 1") from None
 
 
 def cmd_report(args) -> int:
@@ -154,6 +161,14 @@ def cmd_convergence(args) -> int:
     return convergence(args.case, args.solver, args.resolutions, profile=args.profile, runs_root=_runs_root(args),
                        force=args.force, end_time=args.end_time, overrides=parse_set_options(args.set),
                        quiet=args.quiet)
+
+
+def cmd_ensemble(args) -> int:
+    from .ensemble import ensemble
+
+    return ensemble(args.case, args.solver, args.members, profile=args.profile, runs_root=_runs_root(args),
+                    overrides=parse_set_options(args.set), jobs=_jobs(args.jobs), scheduler=args.scheduler,
+                    force=args.force)
 
 
 def cmd_digitise(args) -> int:
@@ -305,6 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also the grid-convergence study of the level set on every case with an experiment "
                         "(spheric10): the plan's grid and two coarser ones (ratio 1.5), for the report's GCI "
                         "and validation uncertainty")
+    s.add_argument("--ensemble", default="1", metavar="N",
+                   help="also N - 1 perturbed members of every case with an experiment, for every solver of the "
+                        "plan that defines a perturbation (member 0 is the plan's own run): the solvers' own "
+                        "scatter beside the experiment's (default 1: none)")
     s.set_defaults(func=cmd_validate)
 
     s = sub.add_parser("report", help="compare the newest complete runs with experiment and build HTML + PDF")
@@ -338,6 +357,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="run again even where complete runs exist")
     s.add_argument("--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_convergence)
+
+    s = sub.add_parser(
+        "ensemble", help="N members of one case and solver: the solver's own run-to-run scatter per impact",
+        description="Runs (or reuses) members 0..N-1 of the case: member 0 is the ordinary run, member k the same "
+                    "run with a physically negligible perturbation from seed k (stated in its meta.json: "
+                    "particle positions by at most 0.5 % of the spacing, or the free surface by at most 5e-4 of "
+                    "the water's height). Each member is a run of its own key, reused when asked again. Then "
+                    "prints per impact the members' peaks and spread, and, where the experiment has a register "
+                    "of repeated experiments, their percentiles in it and a Mann-Whitney comparison. The report "
+                    "shows the ensemble beside the register.")
+    s.add_argument("case", help="built-in case name or path of a .toml case file")
+    s.add_argument("--solver", required=True, help="solver name (one that defines a perturbation)")
+    s.add_argument("--members", type=int, required=True, metavar="N", help="number of members, member 0 included")
+    s.add_argument("--profile", choices=PROFILES, default="default", help="settings profile of the runs")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one solver setting (repeatable)")
+    s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
+    s.add_argument("--force", action="store_true", help="run again even where complete runs exist")
+    s.add_argument("--jobs", default="1", metavar="N", help="members as tasks of a local Dask cluster of N workers")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="members as tasks of an existing Dask cluster")
+    s.set_defaults(func=cmd_ensemble)
 
     s = sub.add_parser(
         "digitise", help="extract a curve from a plot image into an experiment CSV + source.toml stub + overlay PNG",

@@ -60,35 +60,45 @@ def validation_plan() -> list[PlanEntry]:
 #: `validate --convergence`: the grid-convergence study of this solver on every case of the plan that
 #: has an experiment (the issue's choice: the level set on spheric10), on the plan's own grid and two
 #: coarser ones (refinement ratio 1.5), so that the reported run's numerical uncertainty is known
-CONVERGENCE_SOLVER = "levelset"
+#: the studied solvers: the in-house grid solver, the in-house particle reference and interFoam, the
+#: reference whose u_num the V&V 20 table needs most
+CONVERGENCE_SOLVERS = ("levelset", "mps-enhanced", "openfoam")
 CONVERGENCE_RATIOS = (2.25, 1.5, 1.0)
 
 
-def convergence_grids(case, profile: str) -> list[float]:
-    """The three spacings of a convergence study of CONVERGENCE_SOLVER on ``case``: coarse to fine,
-    the finest the solver's own for the profile (the plan's run)."""
+def convergence_grids(case, profile: str, solver: str) -> list[float]:
+    """The three spacings of a convergence study of ``solver`` on ``case``: coarse to fine, the finest
+    the solver's own for the profile (the plan's run)."""
     from workbench.solvers.registry import get_solver
 
-    fine = float(get_solver(CONVERGENCE_SOLVER).default_settings(case, profile)["resolution"])
+    fine = float(get_solver(solver).default_settings(case, profile)["resolution"])
     return [round(fine * r, 9) if r != 1.0 else fine for r in CONVERGENCE_RATIOS]
 
 
 def build_tasks(case_names: list[str], solvers: list[str], profile: str, verification: bool = True,
-                convergence: bool = False) -> list[RunTask]:
+                convergence: bool = False, ensemble: int = 1) -> list[RunTask]:
     """The plan's runs: the verification checks first (small and quick), then the validation cases,
-    then the coarser grids of the convergence studies (with ``convergence``)."""
+    then the members 1..N-1 of the ensembles (``ensemble`` = N), then the coarser grids of the
+    convergence studies (with ``convergence``); both on every case with an experiment."""
+    from workbench.solvers.base import MEMBER
+    from workbench.solvers.registry import get_solver
     from workbench.verification import verification_tasks
 
     tasks = verification_tasks(solvers, profile) if verification else []
-    studies = []
+    members, studies = [], []
     for name in case_names:
         case = load_case(name)
         for solver in solvers:
             tasks.append(RunTask(case, solver, {}, profile, "validation"))
-        if convergence and CONVERGENCE_SOLVER in solvers and case.experiment.source is not None:
-            studies += [RunTask(case, CONVERGENCE_SOLVER, {"resolution": h}, profile, "convergence")
-                        for h in convergence_grids(case, profile)[:-1]]
-    return tasks + studies
+        if case.experiment.source is None:
+            continue
+        for solver in solvers:
+            if ensemble > 1 and get_solver(solver).ensemble_perturbation is not None:
+                members += [RunTask(case, solver, {MEMBER: k}, profile, "ensemble") for k in range(1, ensemble)]
+            if convergence and solver in CONVERGENCE_SOLVERS:
+                studies += [RunTask(case, solver, {"resolution": h}, profile, "convergence")
+                            for h in convergence_grids(case, profile, solver)[:-1]]
+    return tasks + members + studies
 
 
 def write_convergence_studies(tasks: list[RunTask], runs_root: Path | None, profile: str) -> list[str]:
@@ -98,13 +108,14 @@ def write_convergence_studies(tasks: list[RunTask], runs_root: Path | None, prof
     from workbench.report.figures import convergence_figure
 
     problems = []
-    for case in {t.case.name: t.case for t in tasks if t.purpose == "convergence"}.values():
+    studied = {(t.case.name, t.solver): t.case for t in tasks if t.purpose == "convergence"}
+    for (_, solver), case in studied.items():
         try:
-            path = run_convergence_study(case, CONVERGENCE_SOLVER, convergence_grids(case, profile), runs_root,
+            path = run_convergence_study(case, solver, convergence_grids(case, profile, solver), runs_root,
                                          profile, show_progress=False, draw=convergence_figure)
-            print(f"validate: convergence study of {case.name}/{CONVERGENCE_SOLVER}: {path}", file=sys.stderr)
+            print(f"validate: convergence study of {case.name}/{solver}: {path}", file=sys.stderr)
         except WorkbenchError as err:
-            problems.append(f"convergence study of {case.name}/{CONVERGENCE_SOLVER}: {err}")
+            problems.append(f"convergence study of {case.name}/{solver}: {err}")
     return problems
 
 
@@ -183,12 +194,14 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
              runs_root: Path | None = None, report_dir: Path | None = None, force: bool = False,
              verification: bool = True, update_baseline: bool = False, dry_run: bool = False,
              history_dir: Path | None = None, baseline_dir: Path | None = None, jobs: int = 1,
-             scheduler: str | None = None, convergence: bool = False) -> int:
+             scheduler: str | None = None, convergence: bool = False, ensemble: int = 1) -> int:
     from workbench.solvers.threads import thread_count
 
     if profile not in PROFILES:
         raise InputError(None, "--profile", f"unknown profile {profile!r}", " | ".join(PROFILES))
     check_execution(jobs, scheduler)
+    if isinstance(ensemble, bool) or not isinstance(ensemble, int) or not 1 <= ensemble <= 1000:
+        raise InputError(None, "--ensemble", f"{ensemble!r} is not a number of members", "an integer 1 .. 1000")
     case_names = cases or builtin_case_names()
     for name in case_names:  # a bad case file or experiment source is a user error before anything runs
         case = load_case(name)
@@ -206,7 +219,7 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
     thread_count()  # a bad WORKBENCH_THREADS is refused here, not once per run
     report_dir = Path(report_dir or DEFAULT_REPORT_DIR)
 
-    tasks = build_tasks(case_names, chosen, profile, verification, convergence)
+    tasks = build_tasks(case_names, chosen, profile, verification, convergence, ensemble)
     expected = expected_costs(tasks, runs_root, force)
     print_plan(tasks, expected, profile)
     if dry_run:
@@ -253,8 +266,8 @@ def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[st
                       {"profile": profile, "interrupted": interrupted, "wall_time_s": round(wall, 1),
                        "runs": [r.row() for r in results]})
     ver_regressions = check_verification_baseline(rows, profile, baseline_dir)
-    failed_rows = [r.row() for r in failures] + [{"case": "-", "solver": CONVERGENCE_SOLVER, "purpose": "convergence",
-                                                  "reason": line} for line in problems or []]
+    failed_rows = [r.row() for r in failures] + [{"case": "-", "solver": line.split(":", 1)[0].rsplit("/", 1)[-1],
+                                                  "purpose": "convergence", "reason": line} for line in problems or []]
     res = build_report([load_case(n) for n in case_names], report_dir, runs_root=runs_root, profile=profile,
                        verification=rows, extra_regressions=ver_regressions, failed_runs=failed_rows,
                        update_baseline=update_baseline, history_dir=history_dir, baseline_dir=baseline_dir)

@@ -25,7 +25,14 @@ Per probe:
    matched peak's window; the peak ratio stays on p_max.
 6. **Sprague-Geers** M, P, C of the solver against the reference over the whole record (on the
    reference's samples, mid-line for envelopes) and over each reference impact window.
-7. **Whole-record figures.** RMS difference and correlation against the reference (envelope mid-line
+7. **The experiment's scatter** (:mod:`.ensembles`, :mod:`.register_scores`). Where the source holds
+   an impact register for the probe (peaks of repeated experiments), each run's own largest
+   pressure in each impact (its interval maxima, not its samples) is placed in the register: its
+   percentile, whether it lies in the central 95 % band, its distance from the median in IQRs; the
+   run's ensemble members (if any were run) give the spread of the solver's own peaks, compared with
+   the register (Mann-Whitney U, ratio of medians with a bootstrap interval). The timing, impulse,
+   rise time and Sprague-Geers figures stay against the single record: only a time series has them.
+8. **Whole-record figures.** RMS difference and correlation against the reference (envelope mid-line
    for envelopes), the best time lag within +-0.25 s by cross-correlation, and the share of
    fluctuation energy above 50 Hz (the paper's 'high-frequency oscillation').
 
@@ -48,6 +55,7 @@ from workbench.signals.impact_measures import ImpactMeasures, sprague_geers
 from workbench.signals.measures import best_lag, error_norms, high_frequency_share, resample
 
 # a run's signals and the matching of their impacts (shared with the convergence study)
+from .ensembles import find_members, impact_peaks, member_impacts, register_rows
 from .impacts import (Signal, _experiment_signal, _like_reference, _match_impacts, _reference_impacts,
                       _run_signals, reference_measures)
 
@@ -72,6 +80,14 @@ class ProbeComparison:
     level_window: float | None = None
     impacts: dict[str, pd.DataFrame] = field(default_factory=dict)
     summary: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: the experiment's impact register of this probe (peaks of repeated experiments), or None
+    register: Any = None
+    #: per solver: its own largest pressure per reference impact (:func:`.ensembles.impact_peaks`)
+    own_peaks: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    #: per solver: its ensemble members' impacts (member 0, the run itself, first); [] without members
+    members: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    #: per solver: one row per register impact (:func:`.ensembles.register_rows`)
+    register_rows: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
 
 def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: bool = True,
@@ -182,7 +198,8 @@ def pooled_high_frequency_share(case: Case, rec: RunRecord, t_from: float = 0.0)
     return float(share) if np.isfinite(share) else None
 
 
-def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], experiment) -> ProbeComparison:
+def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], experiment,
+                  members: dict[str, list[RunRecord]] | None = None) -> ProbeComparison:
     probe = next(p for p in case.probes if p.name == probe_name)
     signals = _run_signals(runs, probe_name)
     ref = _experiment_signal(experiment, probe_name)
@@ -193,6 +210,7 @@ def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], exper
                 ref, ref_kind = signals[name], f"solver:{name}"
                 break
     pc = ProbeComparison(probe_name, probe.assumed, probe.note, ref, ref_kind, signals)
+    pc.register = experiment.register_for(probe_name) if experiment is not None else None
     if ref is None:
         return pc
     impacts, detector, half_window, level_window = _reference_impacts(ref, experiment, probe_name)
@@ -206,7 +224,17 @@ def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], exper
         matched = _match_impacts(impacts, like, half_window, ref, pc.reference_measures, level_window)
         pc.impacts[label] = matched
         pc.summary[label] = _summary(matched, like, ref, sig)
+        _scatter(pc, label, runs[label], matched, (members or {}).get(label, []))
     return pc
+
+
+def _scatter(pc: ProbeComparison, label: str, rec: RunRecord, matched: pd.DataFrame,
+             members: list[RunRecord]) -> None:
+    """Step 7: the run's own impact peaks, its members' and the register rows."""
+    pc.own_peaks[label] = impact_peaks(rec, pc.probe, matched, pc.half_window)
+    pc.members[label] = member_impacts(members, pc.probe, pc) if len(members) > 1 else []
+    if pc.register is not None:
+        pc.register_rows[label] = register_rows(pc, label, pc.own_peaks[label], pc.members[label], pc.register)
 
 
 @dataclass
@@ -222,6 +250,8 @@ class CaseComparison:
     validation: list[dict[str, Any]] = field(default_factory=list)
     #: per run, its pooled high-frequency share (:func:`pooled_high_frequency_share`), measured once
     pooled_hf: dict[str, float | None] = field(default_factory=dict)
+    #: per solver, the run directories of its ensemble (the run itself alone without members)
+    members: dict[str, list[str]] = field(default_factory=dict)
 
     def reference_identity(self, pc: ProbeComparison) -> str:
         """What a probe's figures were measured against: 'experiment', or 'solver@resolution' (a baseline
@@ -244,6 +274,7 @@ class CaseComparison:
             "convergence_studies": [{"path": d.get("path"), "solver": d.get("solver"), "profile": d.get("profile"),
                                      "spacings": d.get("spacings"), "summary": d.get("summary")}
                                     for d in self.studies],
+            "ensembles": {s: paths for s, paths in self.members.items() if len(paths) > 1},
             "runs": {s: {"run_dir": str(r.path), "status": run_status(r), "resolution": r.meta.get("resolution"),
                          "counts": r.meta.get("counts"), "steps": r.meta.get("steps"),
                          "wall_time_s": r.meta.get("wall_time_s"), "git_commit": r.meta.get("git_commit"),
@@ -256,8 +287,15 @@ class CaseComparison:
                     "reference_identity": self.reference_identity(pc), "detector": pc.detector,
                     "reference_impacts": [] if pc.reference_impacts is None
                     else _records(reference_impact_table(pc)),
-                    "solvers": {label: {"summary": _clean(pc.summary[label]), "impacts": _records(df)}
+                    "solvers": {label: {"summary": _clean(pc.summary[label]), "impacts": _records(df),
+                                        "own_peaks": [_clean(r) for r in pc.own_peaks.get(label, [])],
+                                        "members": [{**m, "impacts": [_clean(r) for r in m["impacts"]]}
+                                                    for m in pc.members.get(label, [])]}
                                 for label, df in pc.impacts.items()},
+                    "register": None if pc.register is None else {
+                        "name": pc.register.name, "file": str(pc.register.file),
+                        "repetitions": pc.register.n_repetitions, "conversion": pc.register.conversion(),
+                        "rows": {label: _deep_clean(rows) for label, rows in pc.register_rows.items()}},
                 } for pc in self.probes
             },
         }
@@ -283,6 +321,21 @@ def _records(df: pd.DataFrame) -> list[dict]:
     return [_clean(r) for r in df.to_dict(orient="records")]
 
 
+def _deep_clean(v):
+    """JSON-ready: numpy numbers as Python ones, non-finite as None, in nested dicts and lists."""
+    if isinstance(v, dict):
+        return {k: _deep_clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_deep_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return None if not np.isfinite(v) else round(float(v), 6)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
 def _clean(d: dict) -> dict:
     out = {}
     for k, v in d.items():
@@ -306,8 +359,10 @@ def compare_case(case: Case, runs: dict[str, RunRecord] | None = None, experimen
     from .convergence import find_studies
     from .validation_uncertainty import validation_rows
 
-    cmp = CaseComparison(case, runs, experiment, [compare_probe(case, p.name, runs, experiment) for p in case.probes],
-                         profile)
+    members = {solver: find_members(rec, runs_root) if rec.complete else [rec] for solver, rec in runs.items()}
+    cmp = CaseComparison(case, runs, experiment,
+                         [compare_probe(case, p.name, runs, experiment, members) for p in case.probes], profile)
+    cmp.members = {solver: [str(r.path) for r in recs] for solver, recs in members.items()}
     cmp.studies = find_studies(case, runs_root)
     cmp.validation = validation_rows(cmp, cmp.studies)
     cmp.pooled_hf = {solver: pooled_high_frequency_share(case, rec) for solver, rec in runs.items()}

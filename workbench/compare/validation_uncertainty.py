@@ -4,8 +4,14 @@ the input-parameter term u_input left out: the workbench does not vary the case'
 
 - S: the solver's value (the matched impact's peak or impulse, :mod:`.case_compare`), D: the
   experiment's.
-- u_num: from a grid convergence study (:mod:`.convergence`) that holds this very run as one of its
-  grids: GCI of that grid / 1.15. Without one it is **unknown** (not zero), and so is u_val.
+- u_num = sqrt(u_grid^2 + u_run^2), two independent parts:
+  u_grid from a grid convergence study (:mod:`.convergence`) that holds this very run as one of its
+  grids: GCI of that grid / 1.15; u_run, the run-to-run part, from the run's ensemble
+  (:mod:`.ensembles`): the sample standard deviation of its members' values (the spread a chaotic
+  impact shows under a negligible perturbation, which no grid study sees). With both unknown u_num is
+  **unknown** (not zero), and so is u_val. With one part known, u_num is that part and the row says
+  which is missing: |E| <= u_val is then still "within" (the missing part can only widen u_val),
+  while "outside" needs u_grid (a run-to-run spread alone says nothing of the discretisation error).
 - u_D: from the experiment's ``source.toml``, the table ``[details.standard_uncertainty]`` (standard,
   i.e. one-sigma, uncertainties): ``pressure_pa`` (absolute, Pa) and/or ``pressure_pct`` (relative,
   % of the value), ``impulse_pct``, ``time_s``, and ``basis`` (text: where the numbers come from). A
@@ -87,17 +93,34 @@ def envelope_shape_uncertainty(t: np.ndarray, p_min: np.ndarray, p_max: np.ndarr
     return float(width * math.sqrt(float(np.sum(spread ** 2))))
 
 
-def verdict(error: float, u_val: float | None, u_d: float | None) -> str:
+def verdict(error: float, u_val: float | None, u_d: float | None, grid_known: bool = True) -> str:
     if u_val is not None:
-        return "outside" if abs(error) > u_val else "within"
+        if abs(error) <= u_val:
+            return "within"
+        return "outside" if grid_known else "unknown"
     if u_d is not None and abs(error) <= u_d:
         return "within"
     return "unknown"
 
 
+def combined_numerical_uncertainty(u_grid: float | None, grid_source: str, u_run: float | None,
+                                   n_members: int) -> tuple[float | None, str]:
+    """(u_num, where it comes from): u_grid and u_run combined in quadrature (independent parts)."""
+    run_source = (f"run-to-run std of {n_members} ensemble members" if u_run is not None
+                  else "run-to-run part not measured (no ensemble)")
+    if u_grid is None and u_run is None:
+        return None, f"{grid_source}; {run_source}"
+    if u_grid is not None and u_run is not None:
+        return math.hypot(u_grid, u_run), f"{grid_source} (+) {run_source}"
+    if u_grid is not None:
+        return u_grid, f"{grid_source}; {run_source}"
+    return u_run, f"{run_source}; grid part unknown ({grid_source})"
+
+
 def validation_rows(comparison, studies: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per (probe, solver, impact, quantity) against an experiment: S, D, E, u_num, u_D, u_val."""
     from .convergence import numerical_uncertainty
+    from .ensembles import run_to_run_uncertainty
 
     exp = comparison.experiment
     u_exp = experiment_uncertainty(exp)
@@ -122,15 +145,18 @@ def validation_rows(comparison, studies: list[dict[str, Any]]) -> list[dict[str,
                         env = (envelope_shape_uncertainty(ref.t, ref.p_min, ref.p, ref_m.window.start, ref_m.window.end)
                                if ref.kind == "envelope" and ref_m is not None else 0.0)
                         u_d = u_exp.impulse(float(d_value), duration, env)
-                    u_num, num_source = numerical_uncertainty(studies, solver, key,
-                                                              f"{pc.probe} impact {int(r.impact)} {quantity}")
+                    u_grid, grid_source = numerical_uncertainty(studies, solver, key,
+                                                                f"{pc.probe} impact {int(r.impact)} {quantity}")
+                    u_run, n_members = run_to_run_uncertainty(pc.members.get(solver, []), int(r.impact), quantity)
+                    u_num, num_source = combined_numerical_uncertainty(u_grid, grid_source, u_run, n_members)
                     u_val = math.hypot(u_num, u_d) if u_num is not None and u_d is not None else None
                     error = float(s_value) - float(d_value)
                     rows.append({"probe": pc.probe, "solver": solver, "impact": int(r.impact), "quantity": quantity,
                                  "unit": unit, "S": float(s_value), "D": float(d_value), "E": error,
                                  "E_pct": 100.0 * error / float(d_value) if d_value else None,
-                                 "u_num": u_num, "u_num_source": num_source, "u_D": u_d, "u_val": u_val,
-                                 "verdict": verdict(error, u_val, u_d)})
+                                 "u_num": u_num, "u_grid": u_grid, "u_run": u_run, "u_num_source": num_source,
+                                 "u_D": u_d, "u_val": u_val,
+                                 "verdict": verdict(error, u_val, u_d, grid_known=u_grid is not None)})
     return rows
 
 
@@ -153,15 +179,18 @@ def validation_sentences(rows: list[dict[str, Any]], basis: str) -> dict[str, st
         if within:
             parts.append(f"within the uncertainties: {names(within)}")
         if unknown:
-            no_study = [r for r in unknown if r["u_num"] is None and r["u_num_source"].startswith("no convergence")]
-            unconverged = [r for r in unknown if r["u_num"] is None and r not in no_study]
+            no_study = [r for r in unknown if r.get("u_grid") is None and r["u_num_source"].startswith("no convergence")]
+            unconverged = [r for r in unknown if r.get("u_grid") is None and r not in no_study]
             why = []
             if no_study:
                 why.append(f"{len(no_study)} without a convergence study of this run")
             if unconverged:
-                why.append(f"{len(unconverged)} whose grid study oscillates or diverges, so it gives no u_num")
+                why.append(f"{len(unconverged)} whose grid study oscillates or diverges, so it gives no u_grid")
             if len(no_study) + len(unconverged) < len(unknown):
                 why.append(f"{len(unknown) - len(no_study) - len(unconverged)} without u_D")
+            partial = [r for r in unknown if r.get("u_run") is not None]
+            if partial:
+                why.append(f"{len(partial)} with only the run-to-run part of u_num (the ensemble's)")
             parts.append(f"{len(unknown)} difference(s) cannot be judged (" + "; ".join(why) + ")")
         out[solver] = f"{solver}: " + "; ".join(parts) + "."
     return out

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from workbench.files import atomic_write_csv
+from workbench.files import atomic_write_csv, records_dir
 from workbench.rundir.directory import RunRecord
 
 from .locks import RunLock
 
-COSTS_FILE = Path("reports") / "history" / "run_costs.csv"
+COSTS_FILE = records_dir() / "history" / "run_costs.csv"
 COLUMNS = ["recorded", "case", "case_hash", "solver", "profile", "resolution", "elements", "end_time", "wall_time_s",
            "steps", "threads", "host", "git_commit"]
 #: a run never recorded is estimated from the nearest recorded run of the same solver as

@@ -35,7 +35,7 @@ from workbench.errors import RunFailed, SolverFailure
 from .locks import LockOwner, RunLock, lock_path
 from .progress import NullProgress, Progress
 from workbench.rundir.directory import (META, RunDirectory, RunRecord, default_runs_root, git_commit, is_complete, run_key)
-from workbench.solvers.base import Solver
+from workbench.solvers.base import Solver, ensemble_member
 from workbench.solvers.registry import get_solver
 from workbench.solvers.threads import ThreadGovernor, is_auto, thread_count, use_threads
 
@@ -150,6 +150,9 @@ def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str
         "started": _now(),
         "error": None,
     }
+    member, seed = ensemble_member(settings)
+    meta["ensemble"] = ({"member": member, "seed": seed, "perturbation": solver.perturbation(case, settings)}
+                        if member else {"member": 0, "perturbation": "none: the ordinary, unperturbed run"})
     if lock.taken_over is not None:
         meta["took_over_lock_of"] = lock.taken_over.describe()
     run_dir.write_meta(meta)

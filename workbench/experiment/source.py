@@ -31,9 +31,12 @@ from workbench.errors import InputError
 from workbench.model.inputs import (MAX_TABLE_COLUMNS, NAME_PATTERN, NAME_RULE, TomlTable, file_kind, is_name,
                                     read_numeric_csv, read_toml, resolve_inside, shown, type_name)
 
+from .register import REGISTER_KEYS, ImpactRegister, load_register
+from .register import summary_lines as register_summary_lines
+
 SOURCE_FILE = "source.toml"
 OBTAINED = ("measured", "digitised")
-KINDS = ("series", "envelope")
+KINDS = ("series", "envelope", "register")
 #: factor to seconds
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
 #: factor to pascal (mmH2O: the conventional 9.80665 Pa)
@@ -107,6 +110,12 @@ class ExperimentSource:
     peaks: pd.DataFrame | None  # columns probe, impact (1-based), t (s), p (Pa) [+ t_start, t_end, rise, curve]
     #: the peaks file named in [peaks] (checked to lie in the folder; None without [peaks])
     peaks_file: Path | None = None
+    #: impact registers: the peaks of repeated experiments (``[[curve]] kind = "register"``)
+    registers: list[ImpactRegister] = field(default_factory=list)
+
+    def register_for(self, probe: str) -> ImpactRegister | None:
+        """The first register declared for ``probe``, or None."""
+        return next((r for r in self.registers if r.probe == probe), None)
 
     def curve_for(self, probe: str) -> ExperimentCurve | None:
         """The first curve declared for ``probe`` (declare the one to compare with first), or None."""
@@ -170,7 +179,8 @@ def experiment_for_case(case) -> ExperimentSource | None:
         return None
     src = load_experiment(folder)
     names = case.probe_names
-    for probe in src.probes + ([] if src.peaks is None else sorted(set(src.peaks["probe"]))):
+    for probe in (src.probes + [r.probe for r in src.registers]
+                  + ([] if src.peaks is None else sorted(set(src.peaks["probe"])))):
         if probe not in names:
             raise InputError(src.folder / SOURCE_FILE, "probe",
                              f"the experiment measures probe {probe!r}, which case {case.name!r} does not have",
@@ -213,18 +223,25 @@ def load_experiment(folder: str | Path, *, peaks_file_required: bool = True) -> 
         _check_file_entry(entry, folder)
 
     curves: list[ExperimentCurve] = []
+    registers: list[ImpactRegister] = []
     for entry in top.tables("curve", required=True, max_items=MAX_CURVES, first=1):
-        for c in _load_curve(entry, folder, default_units):
-            if any(c.name == o.name for o in curves):
+        if entry.data.get("kind") == "register":
+            entry.allow(*REGISTER_KEYS)
+            loaded = [load_register(entry, folder, _units(entry, default_units), PRESSURE_UNITS, MAX_P_OFFSET,
+                                    PLACEHOLDER)]
+        else:
+            loaded = _load_curve(entry, folder, default_units)
+        for c in loaded:
+            if any(c.name == o.name for o in curves + registers):
                 raise entry.error("name", f"curve name {c.name!r} is used twice", "a unique name per curve")
-            curves.append(c)
+            (registers if isinstance(c, ImpactRegister) else curves).append(c)
 
     peaks, peaks_file = None, None
     if peaks_table is not None:
         peaks, peaks_file = _load_peaks(peaks_table, folder, curves, peaks_file_required)
     top.finish()
     return ExperimentSource(folder=folder, meta=meta, citation=meta["citation"], curves=curves, peaks=peaks,
-                            peaks_file=peaks_file)
+                            peaks_file=peaks_file, registers=registers)
 
 
 # --------------------------------------------------------------------------------------------
@@ -575,6 +592,10 @@ def summary_lines(src: ExperimentSource, indent: str = "  ") -> list[str]:
         vals = c.data.drop(columns="t").to_numpy()
         out.append(f"{indent}  {c.name:28s} {c.kind:8s} probe {c.probe:8s} {len(c.data):5d} rows, "
                    f"t {t0:g} .. {t1:g} s, p {vals.min():.5g} .. {vals.max():.5g} Pa  [{c.file.name}]")
+    if src.registers:
+        out.append(f"{indent}registers (peaks of repeated experiments):")
+        for reg in src.registers:
+            out += register_summary_lines(reg, indent + "  ")
     if src.peaks is None:
         out.append(f"{indent}impact peaks: none stored")
     else:

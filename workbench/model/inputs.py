@@ -446,8 +446,12 @@ def read_numeric_csv(file: Path, numeric: Sequence[str], *, text: Sequence[str] 
                      optional_numeric: Sequence[str] = (), optional_text: Sequence[str] = (),
                      source: Path | str | None = None, key: str | None = None,
                      min_rows: int = 2, max_rows: int = MAX_TABLE_ROWS, increasing: str | None = None,
-                     allowed: str | None = None) -> CsvTable:
+                     allowed: str | None = None, delimiter: str = ",", header_line: int = 1) -> CsvTable:
     """Read a CSV table: '#' comment lines, one header line naming the columns, then one row per line.
+
+    ``delimiter`` separates the fields ("," or a tab); ``header_line`` is the (1-based) line of the
+    file where the header may start at the earliest: the lines above it are a title (a register
+    kept byte for byte as its source wrote it, e.g. 'Pressure in mBar'), skipped and never echoed.
 
     ``numeric`` columns must hold finite numbers, ``text`` columns anything (``optional_*``: the same,
     when the header has them); every row has one field per header field; at least ``min_rows`` and at most ``max_rows`` rows; ``increasing`` names a
@@ -460,7 +464,7 @@ def read_numeric_csv(file: Path, numeric: Sequence[str], *, text: Sequence[str] 
     file = Path(file)
     try:
         return _read_csv(file, list(numeric), list(text), list(optional_numeric), list(optional_text),
-                         min_rows, max_rows, increasing)
+                         min_rows, max_rows, increasing, delimiter, header_line)
     except _TableError as err:
         if source is not None:
             where = f"{err.where}: " if err.where else ""
@@ -469,7 +473,8 @@ def read_numeric_csv(file: Path, numeric: Sequence[str], *, text: Sequence[str] 
 
 
 def _read_csv(file: Path, numeric: list[str], text_cols: list[str], optional_numeric: list[str],
-              optional_text: list[str], min_rows: int, max_rows: int, increasing: str | None) -> CsvTable:
+              optional_text: list[str], min_rows: int, max_rows: int, increasing: str | None,
+              delimiter: str = ",", header_line: int = 1) -> CsvTable:
     kind = file_kind(file)
     if kind != "file":
         what = {None: "does not exist", "folder": "is a folder, not a file", "other": "is not a regular file"}[kind]
@@ -489,12 +494,12 @@ def _read_csv(file: Path, numeric: list[str], text_cols: list[str], optional_num
 
     wanted = numeric + text_cols
     rows = [(lineno, s) for lineno, s in enumerate((ln.strip() for ln in content.split("\n")), start=1)
-            if s and not s.startswith("#")]
+            if s and not s.startswith("#") and lineno >= header_line]
     del content
     if not rows:
         raise _TableError(None, "no header line", f"a header line naming {', '.join(wanted)}")
     header_line, header_text = rows.pop(0)
-    header = [f.strip() for f in header_text.split(",")]
+    header = [f.strip() for f in header_text.split(delimiter)]
     n_fields = len(header)
     shown_header = _header_shown(header)
     if n_fields > MAX_TABLE_COLUMNS:
@@ -516,10 +521,10 @@ def _read_csv(file: Path, numeric: list[str], text_cols: list[str], optional_num
     if len(rows) < min_rows:
         raise _TableError(None, f"only {len(rows)} data row(s)", f"at least {min_rows} rows")
 
-    array = None if text_cols else _parse_fast(rows, n_fields, index)
+    array = None if text_cols else _parse_fast(rows, n_fields, index, delimiter)
     texts: list[list[str]] = []
     if array is None:  # the row-by-row reader: precise messages, and text columns
-        array, texts = _parse_rows(rows, n_fields, numeric, index, bool(text_cols))
+        array, texts = _parse_rows(rows, n_fields, numeric, index, bool(text_cols), delimiter)
     columns = {c: array[:, j].copy() for j, c in enumerate(numeric)}
     line_numbers = np.fromiter((lineno for lineno, _ in rows), dtype=np.int64, count=len(rows))
     if increasing is not None:
@@ -534,13 +539,13 @@ def _read_csv(file: Path, numeric: list[str], text_cols: list[str], optional_num
     return CsvTable(file, header, columns, text, line_numbers)
 
 
-def _parse_fast(rows: list[tuple[int, str]], n_fields: int, index: list[int]) -> np.ndarray | None:
+def _parse_fast(rows: list[tuple[int, str]], n_fields: int, index: list[int], delimiter: str = ",") -> np.ndarray | None:
     """All rows at once with numpy's C parser (a million rows in about a second); None when any row
     is not plain: then the row-by-row reader finds and names the problem."""
-    if not rows or any(s.count(",") != n_fields - 1 for _, s in rows):
+    if not rows or any(s.count(delimiter) != n_fields - 1 for _, s in rows):
         return None
     try:
-        array = np.loadtxt(io.StringIO("\n".join(s for _, s in rows)), delimiter=",", usecols=index, ndmin=2,
+        array = np.loadtxt(io.StringIO("\n".join(s for _, s in rows)), delimiter=delimiter, usecols=index, ndmin=2,
                            dtype=float, comments=None)
     except ValueError:
         return None
@@ -550,11 +555,11 @@ def _parse_fast(rows: list[tuple[int, str]], n_fields: int, index: list[int]) ->
 
 
 def _parse_rows(rows: list[tuple[int, str]], n_fields: int, numeric: list[str], index: list[int],
-                with_text: bool) -> tuple[np.ndarray, list[list[str]]]:
+                with_text: bool, delimiter: str = ",") -> tuple[np.ndarray, list[list[str]]]:
     values: list[list[float]] = []
     texts: list[list[str]] = []
     for lineno, s in rows:
-        fields = [f.strip() for f in s.split(",")]
+        fields = [f.strip() for f in s.split(delimiter)]
         if len(fields) != n_fields:
             raise _TableError(f"line {lineno}", f"{len(fields)} fields for {n_fields} columns",
                               "one value per column on every row")

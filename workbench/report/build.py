@@ -81,15 +81,15 @@ class _FigureSink:
         """``add(make(), ...)``, but a figure that cannot be made is a note, never a stop."""
         try:
             fig = make()
+        except figures.NothingToShow as why:  # an empty figure is a one-line note, not empty axes
+            plt.close("all")
+            notes.append(f"{name}: {why}")
+            return None
         except (Exception, SystemExit) as err:  # a broken run or file must not stop the report
             plt.close("all")
             notes.append(f"{name}: the figure could not be made ({type(err).__name__}: {err})")
             return None
         return self.add(fig, name, caption)
-
-    def text_page(self, lines: list[str], name: str) -> None:
-        _text_page(self.pdf, lines)
-        self.pages.append({"page": len(self.pages) + 1, "kind": "text", "name": name})
 
     def figure_page(self, fig, name: str, caption: str = "") -> None:
         if caption:
@@ -98,13 +98,6 @@ class _FigureSink:
         plt.close(fig)
         self.pages.append({"page": len(self.pages) + 1, "kind": "figure", "name": name, "file": None,
                            "caption": name})
-
-
-def _text_page(pdf: PdfPages, lines: list[str]) -> None:
-    fig = plt.figure(figsize=(8.27, 11.69))
-    fig.text(0.05, 0.97, "\n".join(lines), va="top", family="monospace", fontsize=6.5)
-    pdf.savefig(fig)
-    plt.close(fig)
 
 
 def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interactive: bool = True) -> dict[str, Any]:
@@ -180,10 +173,11 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
         for label, df in pc.impacts.items():
             for r in df.to_dict(orient="records"):
                 per_impact.append({"solver": label, **{k: _fmt(v) if isinstance(v, float) else v for k, v in r.items()}})
+        register = _register_context(cmp, pc, sink, stem, notes) if pc.register is not None else None
         ctx["probe_sections"].append({
             "name": pc.probe, "assumed": pc.assumed, "reference": ref, "detector": pc.detector,
             "ref_impacts": ref_table, "rows": rows, "figures": [f for f in figs if f], "live": live_fig,
-            "per_impact": per_impact})
+            "per_impact": per_impact, "register": register, "ensembles": _ensemble_context(pc)})
     for t in case.run.snapshot_times:
         f = sink.guarded(lambda: figures.field_snapshots(cmp, t), f"{case.name}_field_{t:.4f}",
                          f"{case.name}: pressure field and free surface of every solver at t = {t:g} s (tank frame, "
@@ -208,6 +202,7 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
         ctx["validation"] = {
             "rows": [{**r, "S": _fmt(r["S"]), "D": _fmt(r["D"]), "E": _fmt(r["E"]),
                       "E_pct": "-" if r["E_pct"] is None else f"{r['E_pct']:+.0f}", "u_num": _fmt(r["u_num"], 2), "u_D": _fmt(r["u_D"], 2),
+                      "u_grid": _fmt(r.get("u_grid"), 2), "u_run": _fmt(r.get("u_run"), 2),
                       "u_val": _fmt(r["u_val"], 2)} for r in cmp.validation],
             "sentences": list(validation_sentences(cmp.validation, u.basis).values()),
             "basis": u.basis or "the experiment's source.toml gives no [details.standard_uncertainty]: u_D unknown",
@@ -237,6 +232,63 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
                                     "note": q.get("note", "")}
                                    for q in doc["quantities"]]})
     return ctx
+
+
+def _register_context(cmp: CaseComparison, pc, sink: _FigureSink, stem: str, notes: list[str]) -> dict[str, Any]:
+    """The register table and figure of one probe: per impact the repetitions' statistics, and per
+    solver its own peak, percentile, band verdict and IQR distance."""
+    from workbench.experiment.register import FEW_REPETITIONS
+
+    reg = pc.register
+    fig = sink.guarded(lambda: figures.register_figure(cmp, pc), f"{stem}_register",
+                       f"{cmp.case.name} {pc.probe}: each impact's peak in {reg.n_repetitions} repeated experiments "
+                       f"({reg.name}) with every solver's own largest pressure (diamonds) and its ensemble members "
+                       "(dashes); the packaged single record as a cross.", notes)
+    stats, rows = [], []
+    for k in reg.impacts:
+        st = next((r["register"] for rows_ in pc.register_rows.values() for r in rows_ if r["impact"] == k), None)
+        if st is not None:
+            stats.append({"impact": k, "column": reg.columns[k - 1], **{key: _fmt(v, 4) for key, v in st.items()}})
+    for label, rows_ in pc.register_rows.items():
+        for r in rows_:
+            scored = r.get("percentile") is not None
+            rows.append({"solver": label, "impact": r["impact"], "peak": _fmt(r.get("peak"), 4),
+                         "sampled": _fmt(r.get("sampled_peak"), 4), "from": r.get("peak_from", ""),
+                         "percentile": f"{r['percentile']:.1f}" if scored else "-",
+                         "inside": None if not scored else r["inside_band"],
+                         "iqr": f"{r['iqr_distance']:+.2f}" if scored and r["iqr_distance"] == r["iqr_distance"] else "-",
+                         "note": r.get("note", "")})
+    return {"name": reg.name, "file": reg.file.name, "n": reg.n_repetitions, "conversion": reg.conversion(),
+            "few": reg.n_repetitions < FEW_REPETITIONS, "stats": stats, "rows": rows, "figure": fig}
+
+
+def _ensemble_context(pc) -> list[dict[str, Any]]:
+    """Per solver with members and per impact: the members' spread, and (with a register) the
+    two-sample comparison with the repeated experiments."""
+    from workbench.compare.register_scores import MIN_FOR_INTERVAL, ensemble_spread
+
+    out = []
+    for label, members in pc.members.items():
+        if len(members) < 2:
+            continue
+        register_rows = {r["impact"]: r for r in pc.register_rows.get(label, [])}
+        impacts = sorted({i["impact"] for m in members for i in m["impacts"]})
+        rows = []
+        for k in impacts:
+            peaks = [next((i["peak"] for i in m["impacts"] if i["impact"] == k), float("nan")) for m in members]
+            sp = ensemble_spread(peaks)
+            vs = (register_rows.get(k) or {}).get("members", {}).get("versus_register", {})
+            rows.append({"impact": k, "n": sp["n"], "median": _fmt(sp.get("median"), 4), "min": _fmt(sp.get("min"), 4),
+                         "max": _fmt(sp.get("max"), 4),
+                         "spread": "-" if sp.get("relative_spread") is None else f"{100 * sp['relative_spread']:.1f} %",
+                         "interval": (f"{sp['interval_lo']:.0f} - {sp['interval_hi']:.0f}" if "interval_lo" in sp
+                                      else f"(N < {MIN_FOR_INTERVAL})"),
+                         "mw_p": _fmt(vs.get("mann_whitney_p"), 2),
+                         "ratio": (f"{vs['median_ratio']:.2f} [{vs['median_ratio_lo']:.2f}, {vs['median_ratio_hi']:.2f}]"
+                                   if "median_ratio" in vs else "-")})
+        out.append({"solver": label, "n": len(members), "rows": rows,
+                    "members": [{"member": m["member"], "seed": m["seed"], "run_dir": m["run_dir"]} for m in members]})
+    return out
 
 
 def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None, *,
@@ -294,7 +346,6 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
     with PdfPages(tmp_pdf) as pdf:
         sink = _FigureSink(out_dir, pdf)
         sink.figure_page(verdict_figure(verdicts), "verdict")
-        sink.text_page(_summary_lines(all_metrics, regressions, verification, failed_runs or [], profile), "summary")
         contexts = []
         for c in comparisons:
             try:
@@ -361,44 +412,6 @@ def _verification_context(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def _summary_lines(all_metrics: list[dict], regressions: list[str], verification: list[dict],
-                   failed_runs: list[dict], profile: str | None) -> list[str]:
-    lines = [f"Sloshing validation report - {_now()} - workbench {__version__} - commit {git_commit()}"
-             + (f" - profile {profile}" if profile else ""), ""]
-    if verification:
-        lines.append("== verification (value against bound; PASS / FAIL / n/a) ==")
-        for r in verification:
-            verdict = "n/a " if r["passed"] is None else "PASS" if r["passed"] else "FAIL"
-            value = "-" if r["value"] is None else f"{r['value']:.3g} {r['unit']}"
-            lines.append(f"  {verdict} {r['check']:14s} {r['solver']:16s} {value:>10s}  bound {r['bound_text']}"
-                         + (f"  ({r['note'][:70]})" if r["note"] else ""))
-        lines.append("")
-    if failed_runs:
-        lines.append("== failed runs ==")
-        lines += [f"  {r['case']}/{r['solver']} ({r['purpose']}): {r.get('reason', '')[:120]}" for r in failed_runs]
-        lines.append("")
-    for m in all_metrics:
-        lines.append(f"== {m['case']} ==")
-        if m["experiment"] is None:
-            lines.append("  no experiment curves: solvers compared with each other")
-        else:
-            lines.append(f"  experiment: {m['experiment']['citation'][:110]}")
-        for s, r in m["runs"].items():
-            status = "" if r.get("status", "complete") == "complete" else f" {r['status']}"
-            lines.append(f"  run {s:16s}{status} res={r['resolution']} steps={r['steps']} wall={r['wall_time_s']} s")
-        for probe, pm in m["probes"].items():
-            lines.append(f"  {probe}{' (ASSUMED position)' if pm['assumed'] else ''}: reference {pm['reference']}")
-            for s, sm in pm["solvers"].items():
-                sm = sm["summary"]
-                lines.append(f"    {s:16s} peak ratio {_fmt(sm.get('mean_peak_ratio'))}  |peak err| {_fmt(sm.get('mean_abs_peak_error_pct'))} %"
-                             f"  |timing| {_fmt(sm.get('mean_abs_timing_error_ms'))} ms  nrms {_fmt(sm.get('nrms'))}"
-                             f"  HF {_fmt(sm.get('hf_energy_share'))}")
-        lines.append("")
-    if regressions:
-        lines += ["REGRESSIONS against baselines:"] + [f"  {r}" for r in regressions]
-    return lines[:150]
 
 
 def metrics_json(path: Path) -> dict:

@@ -20,6 +20,10 @@ from workbench.solvers.registry import colour_of  # noqa: E402
 
 
 
+class NothingToShow(Exception):
+    """A figure with nothing to draw: the report shows the reason as a one-line note instead."""
+
+
 def _colour(label: str) -> str:
     return colour_of(label)[0]
 
@@ -229,6 +233,8 @@ def impact_errors(cmp: CaseComparison, pc: ProbeComparison) -> plt.Figure | None
 
     if not pc.impacts:
         return None
+    if not any(len(df) for df in pc.impacts.values()):
+        raise NothingToShow("no impacts were detected in the reference, so there is no per-impact figure")
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.2), dpi=110)
     labels = list(pc.impacts)
     width = 0.8 / max(len(labels), 1)
@@ -249,6 +255,58 @@ def impact_errors(cmp: CaseComparison, pc: ProbeComparison) -> plt.Figure | None
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{_probe_title(cmp.case.name, pc)}: per impact against {ref} (1 = exact; timing positive = late)",
                  fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def register_figure(cmp: CaseComparison, pc: ProbeComparison) -> plt.Figure | None:
+    """Per register impact: the repeated experiments' peaks (box: quartiles, whiskers: the central 95 %,
+    dots: every repetition), the packaged single record's peak, each solver's own largest pressure and
+    its ensemble members."""
+    reg = pc.register
+    if reg is None:
+        return None
+    labels = [label for label in pc.register_rows if any(r.get("peak") is not None for r in pc.register_rows[label])]
+    impacts = reg.impacts
+    fig, ax = plt.subplots(figsize=(10, 4.6), dpi=110)
+    rng = np.random.default_rng(0)  # the strip's jitter only
+    for k in impacts:
+        v = reg.values_of(k)
+        lo, q1, med, q3, hi = np.percentile(v, [2.5, 25, 50, 75, 97.5])
+        ax.add_patch(plt.Rectangle((k - 0.18, q1), 0.36, q3 - q1, facecolor="0.88", edgecolor="0.4", lw=0.8, zorder=1))
+        ax.plot([k - 0.18, k + 0.18], [med, med], color="0.2", lw=1.4, zorder=2)
+        ax.plot([k, k], [lo, q1], color="0.4", lw=0.8, zorder=1)
+        ax.plot([k, k], [q3, hi], color="0.4", lw=0.8, zorder=1)
+        for y in (lo, hi):
+            ax.plot([k - 0.08, k + 0.08], [y, y], color="0.4", lw=0.8, zorder=1)
+        ax.scatter(k - 0.3 + 0.1 * rng.uniform(-1, 1, len(v)), v, s=5, color="0.55", alpha=0.6, zorder=2, lw=0)
+    if pc.reference_kind == "experiment" and pc.reference_impacts is not None:
+        single = pc.reference_impacts
+        ax.scatter(single["impact"], single["p"], marker="x", color="k", s=30, zorder=4,
+                   label="the packaged single record")
+    width = 0.36 / max(len(labels), 1)
+    for j, label in enumerate(labels):
+        dx = 0.22 + j * width
+        rows = [r for r in pc.register_rows[label] if r.get("peak") is not None]
+        ax.scatter([r["impact"] + dx for r in rows], [r["peak"] for r in rows], marker="D", s=28,
+                   color=_colour(label), edgecolor="k", lw=0.5, zorder=5, label=label)
+        for r in pc.register_rows[label]:
+            peaks = [x for x in (r.get("members") or {}).get("peaks", []) if x is not None]
+            if peaks:
+                ax.scatter(np.full(len(peaks), r["impact"] + dx), peaks, marker="_", s=60, color=_colour(label),
+                           lw=1.2, zorder=4)
+    ax.set_xticks(impacts)
+    ax.set_xlim(0.4, max(impacts) + 0.5 + 0.36)
+    ax.set_xlabel("impact")
+    ax.set_ylabel("peak pressure (Pa)")
+    ax.grid(alpha=0.3, axis="y")
+    members = any((r.get("members") or {}).get("peaks") for rows in pc.register_rows.values() for r in rows)
+    if members:
+        ax.scatter([], [], marker="_", s=60, color="0.3", lw=1.2, label="ensemble members (solver's colour)")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"{_probe_title(cmp.case.name, pc)}: impact peaks against {reg.n_repetitions} repeated experiments\n"
+                 "box: quartiles and median; whiskers: central 95 % (2.5-97.5 %); grey dots: every repetition; "
+                 "diamonds: each solver's own largest pressure", fontsize=8.5)
     fig.tight_layout()
     return fig
 

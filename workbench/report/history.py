@@ -27,11 +27,11 @@ from typing import Any
 
 import pandas as pd
 
-from workbench.files import atomic_write_csv, atomic_write_json
+from workbench.files import atomic_write_csv, atomic_write_json, records_dir
 from workbench.rundir.directory import git_commit
 
-HISTORY_DIR = Path("reports") / "history"
-BASELINE_DIR = Path("reports") / "baselines"
+HISTORY_DIR = records_dir() / "history"
+BASELINE_DIR = records_dir() / "baselines"
 HISTORY_COLUMNS = ["recorded", "git_commit", "profile", "case", "probe", "solver", "resolution", "reference", "metric",
                    "value"]
 #: metrics tracked, with the tolerance a baseline allows (absolute, in the metric's unit);

@@ -109,6 +109,55 @@ def _sentence(solver: str, f: dict[str, Any], reference: str, checks: tuple[int,
     return f"{solver}: " + "; ".join(parts) + "."
 
 
+def register_verdict(cmp) -> dict[str, Any] | None:
+    """The part of the verdict that leads where the experiment has a register (repeated experiments):
+    per solver, its impacts inside the register's central 95 % band out of impacts scored, each
+    impact's percentile, and its ensemble's spread; None without a register."""
+    from workbench.compare.register_scores import band_count
+
+    probes = [pc for pc in cmp.probes if pc.register is not None and pc.register_rows]
+    if not probes:
+        return None
+    rows, sentences = [], []
+    impacts = [(pc.probe, k) for pc in probes for k in pc.register.impacts]
+    solvers = list(dict.fromkeys(s for pc in probes for s in pc.register_rows))
+    for s in solvers:
+        mine = [r for pc in probes for r in pc.register_rows.get(s, [])]
+        inside, scored = band_count(mine)
+        cells = []
+        for probe, k in impacts:
+            r = next((x for x in mine if x["probe"] == probe and x["impact"] == k), None)
+            if r is None or r.get("percentile") is None:
+                cells.append({"text": "-", "cls": "na", "title": (r or {}).get("note", "not scored")})
+                continue
+            members = r.get("members")
+            spread = ""
+            if members and members["spread"].get("n", 0) > 1:
+                sp = members["spread"]
+                spread = f" | {sp['n']} members {sp['min']:.0f}-{sp['max']:.0f} Pa"
+            cells.append({"text": f"P{r['percentile']:.0f}{spread}", "cls": "pass" if r["inside_band"] else "fail",
+                          "title": f"peak {r['peak']:.0f} Pa; band {r['register']['band_lo']:.0f}-"
+                                   f"{r['register']['band_hi']:.0f} Pa; {r['iqr_distance']:+.2f} IQR from the median"})
+        grade = "na" if not scored else "pass" if inside == scored else "warn" if inside >= scored / 2 else "fail"
+        rows.append({"solver": s, "band": {"text": f"{inside}/{scored}", "cls": grade}, "cells": cells})
+        if scored:
+            pcts = ", ".join(f"{r['percentile']:.0f}" for r in mine if r.get("percentile") is not None)
+            sentence = (f"{s}: {inside} of {scored} impact peaks inside the central 95 % of the repeated experiments "
+                        f"(percentiles {pcts})")
+            spreads = [r["members"]["spread"] for r in mine if r.get("members")]
+            if spreads:
+                rel = [sp.get("relative_spread") for sp in spreads if sp.get("relative_spread") is not None]
+                sentence += (f"; its {spreads[0]['n']}-member ensemble spreads by "
+                             + ", ".join(f"{100 * x:.0f}" for x in rel) + " % of its median (max - min) per impact")
+            sentences.append(sentence + ".")
+        else:
+            sentences.append(f"{s}: no impact could be scored against the register (no matched impact).")
+    reg = probes[0].register
+    return {"columns": [f"{probe} impact {k}" for probe, k in impacts], "rows": rows, "sentences": sentences,
+            "what": f"{reg.n_repetitions} repeated experiments ({reg.name}"
+                    + (f" and {len(probes) - 1} more register(s)" if len(probes) > 1 else "") + ")"}
+
+
 def case_verdict(cmp, verification: list[dict[str, Any]]) -> dict[str, Any]:
     """The verdict table and sentences of one case."""
     solvers = list(dict.fromkeys(s for pc in cmp.probes for s in pc.impacts))
@@ -137,7 +186,7 @@ def case_verdict(cmp, verification: list[dict[str, Any]]) -> dict[str, Any]:
         sentences.append(_sentence(s, f, short_ref, checks, cmp.validation))
     closest = _closest(figs)
     return {"case": cmp.case.name, "reference": reference, "rows": rows, "sentences": sentences,
-            "closest": closest.replace("REF", short_ref) if closest else ""}
+            "closest": closest.replace("REF", short_ref) if closest else "", "register": register_verdict(cmp)}
 
 
 #: a solver is ranked as "closest" only when it matched at least this share of the reference impacts
@@ -178,13 +227,39 @@ def verdict_figure(verdicts: list[dict[str, Any]]):
     y = 0.97
     fig.text(0.05, y, "Verdict: how close each solver is to the reference", fontsize=13, weight="bold", va="top")
     y -= 0.03
-    legend = textwrap.fill("Colours: " + "; ".join(THRESHOLD_TEXT) + ". A reading aid, not a pass mark.", 150)
+    legend = textwrap.fill("Colours: " + "; ".join(THRESHOLD_TEXT) + ". A reading aid, not a pass mark. "
+                           "Against a register of repeated experiments: P = the percentile of the solver's own largest "
+                           "pressure among the repetitions, green inside their central 95 % (2.5-97.5 %), red outside. "
+                           "Every figure is in metrics.json.", 150)
     fig.text(0.05, y, legend, fontsize=6, va="top")
     y -= 0.012 * (legend.count("\n") + 1) + 0.02
     columns = ["solver", "impacts matched", "mean peak ratio", "mean |timing| ms", "mean |impulse err| %",
                "SG C", "verification"]
     for v in verdicts:
-        fig.text(0.05, y, f"{v['case']} (against {v['reference']})", fontsize=9, weight="bold", va="top")
+        reg = v.get("register")
+        if reg is not None and reg["rows"]:
+            fig.text(0.05, y, f"{v['case']}: against the experiment's own scatter, {reg['what']}", fontsize=9,
+                     weight="bold", va="top")
+            y -= 0.012
+            height = 0.018 * (len(reg["rows"]) + 1)
+            ax = fig.add_axes([0.05, y - height, 0.9, height])
+            ax.axis("off")
+            cells = [[r["solver"], r["band"]["text"]] + [c["text"] for c in r["cells"]] for r in reg["rows"]]
+            colours_ = [["white", colours[r["band"]["cls"]]] + [colours[c["cls"]] for c in r["cells"]]
+                        for r in reg["rows"]]
+            table = ax.table(cellText=cells, colLabels=["solver", "inside 95 % band"] + reg["columns"],
+                             cellColours=colours_, loc="upper left", cellLoc="center", bbox=[0, 0, 1, 1])
+            table.auto_set_font_size(False)
+            table.set_fontsize(6)
+            y -= height + 0.008
+            for sentence in reg["sentences"]:
+                text = textwrap.fill(sentence, 140, subsequent_indent="    ")
+                fig.text(0.06, y, text, fontsize=6, va="top")
+                y -= 0.0105 * (text.count("\n") + 1) + 0.003
+            y -= 0.008
+        fig.text(0.05, y, f"{v['case']} (against {v['reference']}"
+                 + (": the single packaged record, for what only a time series gives: timing, impulse, SG"
+                    if reg is not None else "") + ")", fontsize=9, weight="bold", va="top")
         y -= 0.012
         n = len(v["rows"])
         height = 0.018 * (n + 1)

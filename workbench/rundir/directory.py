@@ -4,6 +4,10 @@ A run directory holds
 
 - ``probes.csv``: column ``t`` then one column per probe (named as in the case file), gauge
   pressure in Pa, sampled at the case's ``probe_interval``;
+- ``probe_maxima.csv``: the same columns; row k holds each probe's largest pressure over the probe
+  interval (t_{k-1}, t_k] as the solver computed it (every time step, endpoints included), so a
+  spike that falls between two sample times is not lost: what an impact peak is measured on
+  (docs/experiment.md, "What a probe measures");
 - ``meta.json``: case, solver, variant, every setting, resolution, counts, steps, wall time,
   status (``running`` | ``complete`` | ``failed`` | ``interrupted``), error, package version, git commit;
 - ``snapshots/``: free surface (and fields) at the case's snapshot times;
@@ -35,6 +39,7 @@ from workbench.model.case import Case
 
 META = "meta.json"
 PROBES = "probes.csv"
+PROBE_MAXIMA = "probe_maxima.csv"
 SNAPSHOTS = "snapshots"
 STATUS_COMPLETE = "complete"
 
@@ -92,9 +97,14 @@ class ProbeSampler:
         self.times = np.asarray(sample_times, dtype=float)
         self.names = list(names)
         self.values = np.full((len(self.times), len(self.names)), np.nan)
+        #: row k: the largest value over (t_{k-1}, t_k] of every value the solver produced, the
+        #: interpolated ones at both ends included (row 0: the value at t_0)
+        self.maxima = np.full((len(self.times), len(self.names)), np.nan)
         self.filled = 0
         self._last_t: float | None = None
         self._last_v: np.ndarray | None = None
+        #: the largest value since the last filled sample time (that sample's value included)
+        self._running_max: np.ndarray | None = None
 
     @property
     def next_time(self) -> float:
@@ -112,15 +122,23 @@ class ProbeSampler:
             # the first value also stands for sample times just before it (t = 0 start)
             while self.filled < len(self.times) and self.times[self.filled] <= t + tol:
                 self.values[self.filled] = v
+                self.maxima[self.filled] = v
                 self.filled += 1
+            self._running_max = v.copy()
         else:
             t0, v0 = self._last_t, self._last_v
             span = t - t0
             while self.filled < len(self.times) and self.times[self.filled] <= t + tol:
                 ts = self.times[self.filled]
                 w = 1.0 if span <= 0 else min(max((ts - t0) / span, 0.0), 1.0)
-                self.values[self.filled] = (1.0 - w) * v0 + w * v
+                sample = (1.0 - w) * v0 + w * v
+                self.values[self.filled] = sample
+                # the interval (t_{k-1}, t_k]: every value pushed inside it and both ends
+                self.maxima[self.filled] = np.fmax(self._running_max, sample)
+                self._running_max = sample
                 self.filled += 1
+            if self.filled == 0 or t > self.times[self.filled - 1] + tol:
+                self._running_max = np.fmax(self._running_max, v)
         self._last_t, self._last_v = t, v
 
     def push_series(self, t: np.ndarray, values: np.ndarray) -> None:
@@ -132,6 +150,7 @@ class ProbeSampler:
         covered = (self.times >= t[0] - 1e-9) & (self.times <= t[-1] + 1e-9)
         for j in range(len(self.names)):
             self.values[covered, j] = np.interp(self.times[covered], t, values[:, j])
+        self.maxima[covered] = interval_maxima(self.times[covered], self.values[covered], t, values)
         # filled = length of the covered prefix (a series that starts late fills nothing)
         self.filled = len(self.times) if covered.all() else int(np.argmax(~covered))
 
@@ -142,13 +161,39 @@ class ProbeSampler:
         if self.filled + n > len(self.times):
             raise ValueError("more samples than sample times")
         self.values[self.filled:self.filled + n] = values
+        # a solver that hits the sample times computes nothing in between: its maxima are its samples
+        self.maxima[self.filled:self.filled + n] = values
         self.filled += n
 
     def frame(self, only_filled: bool = True) -> pd.DataFrame:
+        return self._frame(self.values, only_filled)
+
+    def maxima_frame(self, only_filled: bool = True) -> pd.DataFrame:
+        """Row k: each probe's largest value over the probe interval ending at t_k (``probe_maxima.csv``)."""
+        return self._frame(self.maxima, only_filled)
+
+    def _frame(self, table: np.ndarray, only_filled: bool) -> pd.DataFrame:
         n = self.filled if only_filled else len(self.times)
-        df = pd.DataFrame(self.values[:n], columns=self.names)
+        df = pd.DataFrame(table[:n], columns=self.names)
         df.insert(0, "t", self.times[:n])
         return df
+
+
+def interval_maxima(sample_times: np.ndarray, samples: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Row k: the largest of ``values`` (n_t, n_probes) at the times ``t`` in (t_{k-1}, t_k], and of
+    the resampled ``samples`` at both ends (row 0: its sample): the per-interval maximum of a whole
+    series, as :meth:`ProbeSampler.push` keeps it step by step."""
+    n = len(sample_times)
+    out = np.array(samples, dtype=float, copy=True).reshape(n, -1)
+    if n == 0:
+        return out
+    out[1:] = np.fmax(out[1:], out[:-1])
+    # the raw values strictly after t_{k-1} and up to t_k belong to row k
+    row = np.searchsorted(sample_times, t, side="left")
+    inside = (row >= 1) & (row < n)
+    if inside.any():
+        np.fmax.at(out, row[inside], np.asarray(values, dtype=float)[inside])
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -181,6 +226,7 @@ class RunDirectory:
 
     def write_probes(self) -> None:
         atomic_write_csv(self.path / PROBES, self.sampler.frame(), float_format="%.6f")
+        atomic_write_csv(self.path / PROBE_MAXIMA, self.sampler.maxima_frame(), float_format="%.6f")
 
     def write_meta(self, meta: dict) -> None:
         atomic_write_json(self.path / META, meta)
@@ -220,6 +266,12 @@ class RunRecord:
     def probes(self) -> pd.DataFrame:
         """probes.csv as a DataFrame: column t then one column per probe (gauge Pa)."""
         return pd.read_csv(self.path / PROBES)
+
+    def probe_maxima(self) -> pd.DataFrame | None:
+        """probe_maxima.csv (each probe's largest pressure over every probe interval), or None for a
+        run that has none (a run written before the workbench recorded them, an outside program's)."""
+        file = self.path / PROBE_MAXIMA
+        return pd.read_csv(file) if file.is_file() else None
 
     def table(self, name: str) -> pd.DataFrame:
         return pd.read_csv(self.path / name)

@@ -82,6 +82,15 @@ class Solver:
     #: the setting the count follows: "resolution" (finer = more) or an integer setting (larger = more)
     element_setting: str = "resolution"
 
+    # ---- ensemble members (workbench ensemble, validate --ensemble N) ----------------------------
+    #: what an ensemble member's perturbation is, in words (None: this solver runs no members);
+    #: :meth:`perturbation` states it with the numbers of a run
+    ensemble_perturbation: str | None = None
+
+    def perturbation(self, case: Case, settings: dict[str, Any]) -> str:
+        """The perturbation of this run in words with its numbers (meta.json ``ensemble``)."""
+        return self.ensemble_perturbation or ""
+
     def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
         raise NotImplementedError
 
@@ -117,7 +126,9 @@ class Solver:
         if profile not in PROFILES:
             raise InputError(None, "--profile", f"unknown profile {profile!r}", " | ".join(PROFILES))
         settings = dict(self.default_settings(case, profile))
-        for key, value in (overrides or {}).items():
+        overrides = dict(overrides or {})
+        member = self._ensemble_settings(overrides)
+        for key, value in overrides.items():
             if key not in settings:
                 raise InputError(None, f"--set {shown(key, 40)}", f"solver {self.name} has no setting {shown(key, 40)}",
                                  ", ".join(sorted(settings)) or "none")
@@ -128,7 +139,30 @@ class Solver:
                              f"0 < resolution < {min(case.tank.length, case.tank.height):g} m")
         self.check_settings(case, settings)
         self.check_size(case, settings)
+        settings.update(member)
         return settings
+
+    def _ensemble_settings(self, overrides: dict[str, Any]) -> dict[str, Any]:
+        """Take ``ensemble_member`` and ``ensemble_seed`` out of ``overrides``: {} for the ordinary run
+        (member 0, unperturbed: its key is the plan's own), else both (the seed defaults to the member
+        index), so each member is a run of its own key."""
+        member = overrides.pop(MEMBER, 0)
+        seed = overrides.pop(SEED, None)
+        for key, value in ((MEMBER, member), (SEED, seed)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                      or not 0 <= value < 2**31):
+                raise InputError(None, f"--set {key}", f"must be an integer, got {shown(value)}",
+                                 "0 <= value < 2^31")
+        if member == 0:
+            if seed is not None:
+                raise InputError(None, f"--set {SEED}", "member 0 is the unperturbed run and takes no seed",
+                                 f"{MEMBER} >= 1 with {SEED}")
+            return {}
+        if self.ensemble_perturbation is None:
+            raise InputError(None, f"--set {MEMBER}", f"solver {self.name} defines no ensemble perturbation",
+                             "a solver with one: " + ", ".join(ensemble_solvers()) if ensemble_solvers()
+                             else "none")
+        return {MEMBER: member, SEED: member if seed is None else seed}
 
     def check_size(self, case: Case, settings: dict[str, Any]) -> None:
         """Refuse a run with more elements than ``max_elements``, saying which setting is allowed."""
@@ -152,6 +186,22 @@ class Solver:
         largest = _largest_setting(lambda n: self.element_count(case, {**settings, key: n}), limit, value)
         raise InputError(None, f"--set {key}", f"{counted} {self.element_name} at {key} = {value} exceeds this "
                          f"solver's limit of {limit:,}", f"{key} <= {largest}")
+
+
+#: the settings of an ensemble member (absent from the ordinary run's settings)
+MEMBER = "ensemble_member"
+SEED = "ensemble_seed"
+
+
+def ensemble_member(settings: dict[str, Any]) -> tuple[int, int | None]:
+    """(member index, seed) of a run's settings: (0, None) for the ordinary, unperturbed run."""
+    return int(settings.get(MEMBER, 0)), (int(settings[SEED]) if SEED in settings else None)
+
+
+def ensemble_solvers() -> list[str]:
+    from workbench.solvers.registry import solver_names, get_solver
+
+    return [n for n in solver_names() if get_solver(n).ensemble_perturbation is not None]
 
 
 def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:

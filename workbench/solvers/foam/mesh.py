@@ -71,14 +71,19 @@ class FoamMesh:
         X, Y = np.meshgrid(xc, yc)  # (ny, nx): row j, column i -> cell i + nx j
         return np.column_stack([X.ravel(), Y.ravel()])
 
-    def box_fractions(self, boxes) -> np.ndarray:
-        """Exact area fraction of each cell covered by the (non-overlapping) boxes, blockMesh order."""
+    def box_fractions(self, boxes, top_shift: np.ndarray | None = None) -> np.ndarray:
+        """Exact area fraction of each cell covered by the (non-overlapping) boxes, blockMesh order;
+        ``top_shift`` (one value per cell column, m) raises each box's top in that column (an
+        ensemble member's displaced free surface)."""
         xf, yf = self.x_faces(), self.y_faces()
         frac = np.zeros((self.ny, self.nx))
+        shift = np.zeros(self.nx) if top_shift is None else np.asarray(top_shift, dtype=float)
         for b in boxes:
             ox = np.clip(np.minimum(xf[1:], b.x[1]) - np.maximum(xf[:-1], b.x[0]), 0.0, None) / self.dx
-            oy = np.clip(np.minimum(yf[1:], b.y[1]) - np.maximum(yf[:-1], b.y[0]), 0.0, None) / self.dy
-            frac += np.outer(oy, ox)
+            top = b.y[1] + shift  # per column
+            oy = np.clip(np.minimum(yf[1:, None], top[None, :]) - np.maximum(yf[:-1, None], b.y[0]), 0.0,
+                         None) / self.dy
+            frac += oy * ox[None, :]
         return np.clip(frac, 0.0, 1.0).ravel()
 
     def cell_index(self, points: np.ndarray) -> np.ndarray:

@@ -251,14 +251,15 @@ def render_case(case: Case, settings: dict, dest: Path, processes: int = 1,
 
 
 
-def write_initial_water(rc: RenderedCase, case: Case) -> dict:
+def write_initial_water(rc: RenderedCase, case: Case, top_shift: np.ndarray | None = None) -> dict:
     """Replace setFields' 0/1 marking by exact area fractions; check setFields saw the same cells.
+    ``top_shift`` (m, per cell column) displaces the water's top (an ensemble member).
 
     Returns the initial water area (m2) as set and as the case defines it.
     """
     path = rc.path / "0" / "alpha.water"
     set_by_setfields = read_foam_list(path) if "nonuniform" in path.read_text(encoding="utf-8") else None
-    fractions = rc.mesh.box_fractions(case.water.boxes)
+    fractions = rc.mesh.box_fractions(case.water.boxes, top_shift)
     if set_by_setfields is not None:
         if len(set_by_setfields) != rc.mesh.n_cells:
             raise SolverFailure(f"{path}: {len(set_by_setfields)} cells, the mesh has {rc.mesh.n_cells}")

@@ -47,7 +47,8 @@ from workbench.model.case import Case
 from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.snapshots import surface_stem, write_surface
-from workbench.solvers.base import Solver, SolverResult
+from workbench.solvers.base import Solver, SolverResult, ensemble_member
+from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
 from workbench.solvers.threads import idle_cores
 from . import readback
 from .environment import openfoam_version, require_openfoam
@@ -88,6 +89,16 @@ class OpenFOAMSolver(Solver):
                   "motion as body forces (tabulatedAccelerationSource), auto = tank for a rotating tank, "
                   "lab for a translating one (docs/openfoam.md)"),
     }
+
+    ensemble_perturbation = (f"the top of the initial water raised by a smooth random function of x (the first "
+                             f"{SURFACE_MODES} cosine modes of the tank length, random amplitudes and phases from "
+                             f"the seed), written as exact cell fractions of alpha.water: the free surface displaced "
+                             f"by at most {SURFACE_FRACTION:g} of the water's height")
+
+    def perturbation(self, case: Case, settings: dict[str, Any]) -> str:
+        a = SURFACE_FRACTION * water_height(case)
+        return (f"{self.ensemble_perturbation}, i.e. at most {a * 1e3:.3g} mm "
+                f"({a / settings['resolution']:.2%} of a cell)")
 
     def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
         quick = profile == "quick"
@@ -151,7 +162,12 @@ class OpenFOAMSolver(Solver):
         progress.message(f"meshing {rc.mesh.nx} x {rc.mesh.ny} cells (blockMesh, setFields)")
         phases["blockMesh"] = FoamCommand(path, ["blockMesh"]).run()
         phases["setFields"] = FoamCommand(path, ["setFields"]).run()
-        water = write_initial_water(rc, case)
+        member, seed = ensemble_member(settings)
+        shift = None
+        if member:  # an ensemble member: the water's top displaced by a negligible smooth random amount
+            x_centres = (np.arange(rc.mesh.nx) + 0.5) * rc.mesh.dx
+            shift = surface_displacement(x_centres, case.tank.length, SURFACE_FRACTION * water_height(case), seed)
+        water = write_initial_water(rc, case, shift)
         if rc.initial_pose_moved:
             move_points_to_start_pose(rc, motion)
         if processes > 1:

@@ -41,7 +41,8 @@ from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.directory import AREA_TABLE
 from workbench.rundir.snapshots import write_surface
-from workbench.solvers.base import Solver, SolverResult, saturating_count
+from workbench.solvers.base import Solver, SolverResult, ensemble_member, saturating_count
+from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
 from .flow import BodyForce, add_forces, advect_velocity, extend_face_velocities, time_step, wet_faces
 from .grid import MacGrid, centre_velocity
 from .interface import (advance_levelset, area_correction_shift, localize, reinitialize, shift_band,
@@ -88,6 +89,15 @@ class LevelSetSolver(Solver):
     colour = "tab:green"
     description = ("in-house Cartesian-grid single-phase localized level set (Peng et al. 1999) with PDE "
                    "re-initialization and ghost-fluid free surface, projection method, pyamg")
+    ensemble_perturbation = (f"the initial level-set function raised by a smooth random function of x (the first "
+                             f"{SURFACE_MODES} cosine modes of the tank length, random amplitudes and phases from "
+                             f"the seed): the free surface displaced by at most {SURFACE_FRACTION:g} of the water's "
+                             "height")
+
+    def perturbation(self, case: Case, settings: dict) -> str:
+        a = SURFACE_FRACTION * water_height(case)
+        return (f"{self.ensemble_perturbation}, i.e. at most {a * 1e3:.3g} mm "
+                f"({a / settings['resolution']:.2%} of a cell)")
     settings_help = {
         "resolution": "grid cell size in m (the tank sides are divided into whole cells as close to it as possible)",
         "cfl": "advective Courant number of the time step (combined with viscous and gravity-wave limits)",
@@ -193,6 +203,9 @@ class LevelSetRun:
         self.nu = case.fluid.kinematic_viscosity
         X, Y = grid.centres()
         phi = np.ascontiguousarray(case.water.signed_distance(X, Y), dtype=float)
+        member, seed = ensemble_member(s)
+        if member:  # an ensemble member: the initial surface moved by a negligible smooth random amount
+            phi += surface_displacement(X, case.tank.length, SURFACE_FRACTION * water_height(case), seed)
         localize(phi, self.gamma2)
         self.state = LevelSetState(grid, phi)
         self.pressure = PressureSolver(grid.nx, grid.ny, grid.dx, grid.dy, s["pressure_rtol"],

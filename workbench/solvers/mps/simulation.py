@@ -37,6 +37,9 @@ from . import operators
 from .kernels import kernel_weight, lattice_constants
 from .neighbours import VerletLists
 from .output import write_snapshot
+from workbench.solvers.base import ensemble_member
+from workbench.solvers.perturbation import displaced_positions
+
 from .particles import DUMMY, WALL, build_particles, full_tank_lattice as _full_fluid_lattice
 from .ppe import PressureSolver
 from .scheme import WATER_COMPRESSIBILITY, Fields, Parameters, Scheme, surface_flags
@@ -69,6 +72,9 @@ class Simulation:
         particles = self.particles
         self.n_fluid, self.n_rows, self.n_particles = particles.n_fluid, particles.n_rows, particles.n
         self.pos = particles.pos.copy()
+        member, seed = ensemble_member(settings)
+        if member:  # an ensemble member: the fluid lattice displaced by a negligible random amount
+            self.pos[:self.n_fluid] = displaced_positions(self.pos[:self.n_fluid], l0, seed)
         self.vel = np.zeros_like(self.pos)
         self.kind = particles.kind
         self.p = np.zeros(self.n_particles)

@@ -8,6 +8,7 @@ import math
 
 from workbench.model.case import Case
 from workbench.errors import InputError
+from workbench.solvers.perturbation import POSITION_FRACTION
 from workbench.solvers.base import Solver, SolverResult
 from .scheme import COMPONENT_CHOICES, ENHANCED, PRESENT, TRADITIONAL, WATER_COMPRESSIBILITY, Scheme
 
@@ -103,6 +104,11 @@ class MPSSolver(Solver):
                    "mixed PPE source (11), surface (13)-(14); tank frame")
     settings_help = SETTINGS_HELP
     scheme: Scheme = PRESENT
+    ensemble_perturbation = (f"every fluid particle of the initial lattice moved by a uniform random vector of at "
+                             f"most {POSITION_FRACTION:.1%} of the particle spacing in x and in y (from the seed)")
+
+    def perturbation(self, case: Case, settings: dict) -> str:
+        return f"{self.ensemble_perturbation}, i.e. at most {POSITION_FRACTION * settings['resolution'] * 1e3:.3g} mm"
     #: Eq. (4) as printed. Its repulsion is proportional to the pressure itself, which gives the
     #: particle ensemble a shear stiffness of the order of the pressure: the small-amplitude sloshing
     #: period is 30 % short at 10 mm and 21 % at 6 mm. ``min`` (relative to the neighbourhood
