@@ -171,6 +171,42 @@ def test_a_check_that_passed_at_the_baseline_and_fails_now_is_a_regression(tmp_p
     assert check_verification_baseline(now, "default", tmp_path) == []
 
 
+def test_a_failing_check_that_gets_worse_beyond_its_tolerance_is_a_regression(tmp_path):
+    """The committed quick baseline holds mps hydrostatic at 17.4 % on a 2 % bound: 40 % must not pass unseen."""
+    base = [{"solver": "mps", "check": "hydrostatic", "value": 17.4, "bound": 2.0, "passed": False},
+            {"solver": "levelset", "check": "hydrostatic", "value": 0.1, "bound": 2.0, "passed": True}]
+    write_verification_baseline(base, "quick", tmp_path)
+    within = [dict(base[0], value=34.0), base[1]]  # < 17.4 + max(2, 17.4): the scatter of a chaotic scheme
+    assert check_verification_baseline(within, "quick", tmp_path) == []
+    worse = [dict(base[0], value=40.0), base[1]]
+    found = check_verification_baseline(worse, "quick", tmp_path)
+    assert len(found) == 1 and "hydrostatic / mps" in found[0] and "tolerance (17.4" in found[0]
+    assert check_verification_baseline([dict(base[0], value=10.0), base[1]], "quick", tmp_path) == []  # better
+    from workbench.report.history import verification_drift
+
+    drifted = [base[0], dict(base[1], value=1.5)]  # passing, but most of the way to its bound
+    assert len(verification_drift(drifted, "quick", tmp_path)) == 1
+    assert verification_drift(base, "quick", tmp_path) == []
+
+
+def test_validate_exits_one_when_a_failing_check_worsened_beyond_its_tolerance(tmp_path, monkeypatch):
+    import workbench.verification as verification
+
+    case = _short_case(tmp_path, 0.1)
+    rows = [{"solver": "linear", "check": "hydrostatic", "value": 40.0, "bound": 2.0, "passed": False, "unit": "%",
+             "title": "hydrostatic", "quantity": "q", "bound_text": "2 %", "reason": "r", "note": "",
+             "spacing_m": 0.01, "run_dir": None}]
+    monkeypatch.setattr(verification, "verification_rows", lambda results: rows)
+    write_verification_baseline([dict(rows[0], value=17.4)], "default", tmp_path / "baselines")
+    code = validate_mod.validate(cases=[str(case)], solvers=["linear"], runs_root=tmp_path / "runs",
+                                 report_dir=tmp_path / "rep", verification=False, history_dir=tmp_path / "hist",
+                                 baseline_dir=tmp_path / "baselines")
+    assert code == 1
+    html = (tmp_path / "rep" / "index.html").read_text()
+    assert "worse now (40) by more than its tolerance" in html
+    assert (tmp_path / "hist" / "verification.csv").is_file()
+
+
 def _wb(*args, cwd):
     return subprocess.run([sys.executable, "-m", "workbench", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd)

@@ -266,6 +266,10 @@ def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[st
                       {"profile": profile, "interrupted": interrupted, "wall_time_s": round(wall, 1),
                        "runs": [r.row() for r in results]})
     ver_regressions = check_verification_baseline(rows, profile, baseline_dir)
+    if rows:
+        from workbench.report.history import HISTORY_DIR, record_verification_history
+
+        record_verification_history(rows, profile, Path(history_dir) if history_dir else HISTORY_DIR)
     failed_rows = [r.row() for r in failures] + [{"case": "-", "solver": line.split(":", 1)[0].rsplit("/", 1)[-1],
                                                   "purpose": "convergence", "reason": line} for line in problems or []]
     res = build_report([load_case(n) for n in case_names], report_dir, runs_root=runs_root, profile=profile,

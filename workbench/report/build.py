@@ -328,6 +328,9 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
             write_baseline(m, baseline_dir)
     history = record_history(all_metrics, history_dir) if record else load_history(history_dir)
     verification = list(verification or [])
+    from .history import verification_drift
+
+    drift = verification_drift(verification, profile or "default", baseline_dir)
 
     from .verdict import THRESHOLD_TEXT, case_verdict, verdict_figure
 
@@ -376,7 +379,7 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
     html = env.get_template("report.html.j2").render(
         generated=_now(), version=__version__, commit=git_commit() or "unknown", cases=contexts, profile=profile,
         regressions=regressions, not_compared=not_compared, history_figures=history_figs,
-        verification=_verification_context(verification), failed_runs=failed_runs or [],
+        verification=_verification_context(verification), failed_runs=failed_runs or [], drift=drift,
         verdicts=verdicts, thresholds=THRESHOLD_TEXT, live=live, notes=global_notes,
         baselines=[str(b.baseline) for b in baseline_checks if b.baseline is not None])
     atomic_write_text(out_dir / "index.html", html)

@@ -6,6 +6,8 @@ reference solver at its resolution). So every tracked row carries ``profile``, `
 ``reference``:
 
 - ``reports/history/metrics.csv``: one row per (commit, profile, case, probe, solver, metric);
+- ``reports/history/verification.csv``: every verification check's value per (commit, profile,
+  solver, check), passing checks too;
   building a report appends the current figures, replacing rows of the same commit, profile and case.
   It is committed, so the report can show how each error metric moved over the project's history.
 - ``reports/baselines/<profile>/<case>.json``: the accepted figures of a case for one profile, with a
@@ -106,6 +108,27 @@ def record_history(all_metrics: list[dict[str, Any]], history_dir: Path = HISTOR
     return hist
 
 
+VERIFICATION_HISTORY = "verification.csv"
+VERIFICATION_COLUMNS = ["recorded", "git_commit", "profile", "solver", "check", "value", "bound", "passed"]
+
+
+def record_verification_history(rows: list[dict[str, Any]], profile: str, history_dir: Path = HISTORY_DIR,
+                                commit: str | None = None) -> Path:
+    """Append every verification value (passing ones too) to ``history/verification.csv``, one row per
+    (commit, profile, solver, check); a new record of the same commit and profile replaces the old."""
+    commit = commit or git_commit() or "uncommitted"
+    now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    new = pd.DataFrame([{"recorded": now, "git_commit": commit, "profile": profile,
+                         **{k: r.get(k) for k in ("solver", "check", "value", "bound", "passed")}} for r in rows],
+                       columns=VERIFICATION_COLUMNS)
+    path = Path(history_dir) / VERIFICATION_HISTORY
+    old = pd.read_csv(path) if path.is_file() else pd.DataFrame(columns=VERIFICATION_COLUMNS)
+    if len(old):
+        old = old[~((old["git_commit"] == commit) & (old["profile"] == profile))]
+    atomic_write_csv(path, pd.concat([old, new], ignore_index=True) if len(old) else new, float_format="%.6g")
+    return path
+
+
 def baseline_path(case: str, baseline_dir: Path = BASELINE_DIR, profile: str = "default") -> Path:
     return Path(baseline_dir) / profile / f"{case}.json"
 
@@ -176,9 +199,21 @@ def write_verification_baseline(rows: list[dict[str, Any]], profile: str, baseli
     return path
 
 
+def verification_tolerance(baseline_value: float, bound: float) -> float:
+    """How much worse than its baseline value a check that failed there may get before it counts as a
+    regression: the larger of its bound and the baseline value itself (i.e. a failing check may not
+    more than double, nor grow by more than its bound). Why so wide: the chaotic schemes' values move
+    that much between two runs of the same code (mps-traditional's dam break 7.4 and 15.5 %, README),
+    and a tighter tolerance would make CI's quick plan fail on noise; a scheme that breaks (the
+    issue's 17 -> 40 %) is still caught."""
+    return max(float(bound), abs(float(baseline_value)))
+
+
 def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
                                 baseline_dir: Path = BASELINE_DIR) -> list[str]:
-    """Checks that passed at the baseline and fail now."""
+    """Regressions of the verification checks against the baseline of the profile: a check that
+    passed there and fails now, and a check that failed there and is now worse by more than
+    :func:`verification_tolerance` (every value is an error, larger is worse)."""
     path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
     if not path.is_file():
         return []
@@ -186,8 +221,40 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
     out = []
     for b in json.loads(path.read_text()).get("rows", []):
         cur = now.get((b["solver"], b["check"]))
-        if b.get("passed") and cur is not None and cur.get("passed") is False:
-            value = "not measured" if cur.get("value") is None else f"{cur['value']:.4g}"
+        if cur is None:
+            continue
+        value = "not measured" if cur.get("value") is None else f"{cur['value']:.4g}"
+        if b.get("passed") and cur.get("passed") is False:
             out.append(f"verification {b['check']} / {b['solver']}: passed at the baseline "
                        f"({b.get('value')}), fails now ({value}, bound {cur.get('bound')})")
+        elif (b.get("passed") is False and cur.get("passed") is False and _number(b.get("value"))
+              and _number(b.get("bound")) and (cur.get("value") is None or cur["value"] > b["value"] +
+                                               verification_tolerance(b["value"], b["bound"]))):
+            tol = verification_tolerance(b["value"], b["bound"])
+            out.append(f"verification {b['check']} / {b['solver']}: failed at the baseline ({b['value']:.4g}) and is "
+                       f"worse now ({value}) by more than its tolerance ({tol:.4g}: the larger of the bound and the "
+                       "baseline value)")
     return out
+
+
+def verification_drift(rows: list[dict[str, Any]], profile: str, baseline_dir: Path = BASELINE_DIR) -> list[str]:
+    """Passing checks whose value moved against the baseline (tracked, not a regression): one line each
+    where the value is worse by more than half its bound's room, so a slow drift shows before it fails."""
+    path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
+    if not path.is_file():
+        return []
+    now = {(r["solver"], r["check"]): r for r in rows}
+    out = []
+    for b in json.loads(path.read_text()).get("rows", []):
+        cur = now.get((b["solver"], b["check"]))
+        if (cur is None or not b.get("passed") or not cur.get("passed") or not _number(b.get("value"))
+                or not _number(cur.get("value")) or not _number(b.get("bound"))):
+            continue
+        if cur["value"] - b["value"] > 0.5 * (b["bound"] - b["value"]):
+            out.append(f"verification {b['check']} / {b['solver']}: still passes, but {cur['value']:.4g} against "
+                       f"{b['value']:.4g} at the baseline (bound {b['bound']:g})")
+    return out
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v

@@ -104,7 +104,11 @@ def _sentence(solver: str, f: dict[str, Any], reference: str, checks: tuple[int,
         if within:
             text += f", {len(within)} lie within it"
         if unknown:
-            text += f", {len(unknown)} cannot be judged (no usable u_num or u_D)"
+            partial = sum(1 for r in unknown if r.get("u_run") is not None and r.get("u_grid") is None)
+            text += (f", {len(unknown)} cannot be judged ("
+                     + (f"{partial} with only the ensemble's part of u_num, no grid study; " if partial else "")
+                     + "no usable u_num or u_D otherwise)" if partial < len(unknown) else
+                     f", {len(unknown)} cannot be judged (only the ensemble's part of u_num: no grid study)")
         parts.append(text)
     return f"{solver}: " + "; ".join(parts) + "."
 
@@ -134,8 +138,9 @@ def register_verdict(cmp) -> dict[str, Any] | None:
             spread = ""
             if members and members["spread"].get("n", 0) > 1:
                 sp = members["spread"]
-                spread = f" | {sp['n']} members {sp['min']:.0f}-{sp['max']:.0f} Pa"
-            cells.append({"text": f"P{r['percentile']:.0f}{spread}", "cls": "pass" if r["inside_band"] else "fail",
+                spread = f"{sp['n']} members {sp['min'] / 1e3:.1f}-{sp['max'] / 1e3:.1f} kPa"
+            cells.append({"text": f"P{r['percentile']:.0f}", "members": spread,
+                          "cls": "pass" if r["inside_band"] else "fail",
                           "title": f"peak {r['peak']:.0f} Pa; band {r['register']['band_lo']:.0f}-"
                                    f"{r['register']['band_hi']:.0f} Pa; {r['iqr_distance']:+.2f} IQR from the median"})
         grade = "na" if not scored else "pass" if inside == scored else "warn" if inside >= scored / 2 else "fail"
@@ -241,10 +246,12 @@ def verdict_figure(verdicts: list[dict[str, Any]]):
             fig.text(0.05, y, f"{v['case']}: against the experiment's own scatter, {reg['what']}", fontsize=9,
                      weight="bold", va="top")
             y -= 0.012
-            height = 0.018 * (len(reg["rows"]) + 1)
+            two_lines = any(c.get("members") for r in reg["rows"] for c in r["cells"])
+            height = 0.018 * (1 + len(reg["rows"]) * (1.7 if two_lines else 1.0))
             ax = fig.add_axes([0.05, y - height, 0.9, height])
             ax.axis("off")
-            cells = [[r["solver"], r["band"]["text"]] + [c["text"] for c in r["cells"]] for r in reg["rows"]]
+            cells = [[r["solver"], r["band"]["text"]] + [c["text"] + (f"\n{c['members']}" if c.get("members") else "")
+                                                         for c in r["cells"]] for r in reg["rows"]]
             colours_ = [["white", colours[r["band"]["cls"]]] + [colours[c["cls"]] for c in r["cells"]]
                         for r in reg["rows"]]
             table = ax.table(cellText=cells, colLabels=["solver", "inside 95 % band"] + reg["columns"],
@@ -257,9 +264,9 @@ def verdict_figure(verdicts: list[dict[str, Any]]):
                 fig.text(0.06, y, text, fontsize=6, va="top")
                 y -= 0.0105 * (text.count("\n") + 1) + 0.003
             y -= 0.008
-        fig.text(0.05, y, f"{v['case']} (against {v['reference']}"
-                 + (": the single packaged record, for what only a time series gives: timing, impulse, SG"
-                    if reg is not None else "") + ")", fontsize=9, weight="bold", va="top")
+        fig.text(0.05, y, f"{v['case']} against the single packaged record (timing, impulse, SG: only a time series "
+                 "has them)" if reg is not None else f"{v['case']} (against {v['reference']})", fontsize=9,
+                 weight="bold", va="top")
         y -= 0.012
         n = len(v["rows"])
         height = 0.018 * (n + 1)
