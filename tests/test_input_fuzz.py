@@ -487,8 +487,7 @@ def source_world(world):
         d = world / "sources" / base
         d.mkdir(parents=True)
         if base == "spheric":
-            for f in SPHERIC.iterdir():
-                shutil.copy(f, d / f.name)
+            shutil.copytree(SPHERIC, d, dirs_exist_ok=True)  # with its repeatability/ register
         (d / "link_out.csv").symlink_to(world / "outside" / "secret.csv")
         (d / "link_dir").symlink_to(world / "outside")
         out[base] = d

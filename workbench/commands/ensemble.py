@@ -41,7 +41,9 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     from workbench.model.case import load_case
     from workbench.solvers.registry import get_solver
 
-    from .validate import check_execution
+    from workbench.execution.progress import format_seconds
+
+    from .validate import check_execution, expected_costs
 
     check_members(members)
     check_execution(jobs, scheduler)
@@ -59,12 +61,17 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     print(f"ensemble: {case.name}/{solver}, {members} member(s) ({profile} profile); perturbation: "
           f"{the_solver.perturbation(case, the_solver.resolve_settings(case, tasks[-1].overrides, profile))}",
           file=sys.stderr)
+    expected = [e for e, _ in expected_costs(tasks, runs_root, force)]
+    known = [e for e in expected if e is not None]
+    print(f"ensemble: expected wall time {format_seconds(sum(known))} from recorded costs"
+          + (f", plus {len(expected) - len(known)} run(s) with no recorded cost" if len(known) < len(expected) else ""),
+          file=sys.stderr)
     if jobs > 1 or scheduler:
         from workbench.execution.cluster import execute_on_cluster
 
-        results = execute_on_cluster(tasks, runs_root, force, [None] * len(tasks), jobs=jobs, scheduler=scheduler)
+        results = execute_on_cluster(tasks, runs_root, force, expected, jobs=jobs, scheduler=scheduler)
     else:
-        results = execute(tasks, runs_root, force)
+        results = execute(tasks, runs_root, force, expected, command="ensemble")
     failed = [r for r in results if r.status == "failed"]
     for r in failed:
         print(f"ensemble: failed: {r.task.label} member {r.task.overrides.get(MEMBER, 0)}: {r.reason}", file=sys.stderr)
@@ -81,6 +88,8 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
 
 def summary_lines(cmp, solver: str) -> list[str]:
     """Per probe and impact: the members' peaks, spread, and the comparison with a register."""
+    from workbench.compare.register_scores import ensemble_spread
+
     lines = []
     for pc in cmp.probes:
         members = pc.members.get(solver) or []
@@ -96,11 +105,10 @@ def summary_lines(cmp, solver: str) -> list[str]:
             peaks = [next((i["peak"] for i in m["impacts"] if i["impact"] == k), float("nan")) for m in runs]
             shown = ", ".join("-" if p != p else f"{p:.0f}" for p in peaks)
             text = f"  impact {k}: peaks {shown} Pa"
-            finite = [p for p in peaks if p == p]
-            if len(finite) > 1:
-                med = sorted(finite)[len(finite) // 2] if len(finite) % 2 else \
-                    0.5 * sum(sorted(finite)[len(finite) // 2 - 1:len(finite) // 2 + 1])
-                text += f"; spread {min(finite):.0f}-{max(finite):.0f} Pa ({100 * (max(finite) - min(finite)) / med:.1f} % of the median)"
+            sp = ensemble_spread(peaks)
+            if sp["n"] > 1 and sp.get("relative_spread") is not None:
+                text += (f"; spread {sp['min']:.0f}-{sp['max']:.0f} Pa ({100 * sp['relative_spread']:.1f} % of the "
+                         "median)")
             r = rows.get(k)
             if r is not None and r.get("percentile") is not None:
                 text += (f"; member 0 at P{r['percentile']:.0f} of the register "

@@ -115,6 +115,8 @@ class PlanProgress:
     done: int = 0
     start: float = field(default_factory=time.perf_counter)
     workers: int = 1
+    #: the command whose plan it is (the line's prefix)
+    command: str = "validate"
     _spent_known: float = 0.0
     _expected_known: float = 0.0
     _finished: set = field(default_factory=set)
@@ -154,7 +156,7 @@ class PlanProgress:
         eta, unknown = self.eta(remaining_of)
         tail = f" (+{unknown} run(s) without a recorded cost)" if unknown else ""
         on = f" on {where}" if where else ""
-        self.stream.write(f"validate: [{self.done}/{len(self.expected)}] {result.task.label} ({result.task.purpose}) "
+        self.stream.write(f"{self.command}: [{self.done}/{len(self.expected)}] {result.task.label} ({result.task.purpose}) "
                           f"{result.status} in {format_seconds(result.elapsed_s)}{on}; elapsed "
                           f"{format_seconds(elapsed)}, ETA {format_seconds(eta)}{tail}\n")
         self.stream.flush()
@@ -162,9 +164,9 @@ class PlanProgress:
 
 def execute(tasks: list[RunTask], runs_root: Path | None = None, force: bool = False,
             expected: list[float | None] | None = None,
-            on_result: Callable[[int, TaskResult], None] | None = None) -> list[TaskResult]:
+            on_result: Callable[[int, TaskResult], None] | None = None, command: str = "validate") -> list[TaskResult]:
     """Run the tasks one after another (each run draws its own progress line)."""
-    progress = PlanProgress(expected or [None] * len(tasks))
+    progress = PlanProgress(expected or [None] * len(tasks), command=command)
     results = []
     for i, task in enumerate(tasks):
         result = run_task(task, runs_root, force)
