@@ -175,7 +175,11 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
                 per_impact.append({"solver": label, **{k: _fmt(v) if isinstance(v, float) else v for k, v in r.items()}})
         register = _register_context(cmp, pc, sink, stem, notes) if pc.register is not None else None
         ctx["probe_sections"].append({
-            "name": pc.probe, "assumed": pc.assumed, "reference": ref, "detector": pc.detector,
+            "name": pc.probe, "assumed": pc.assumed, "detector": pc.detector,
+            "reference": ref if pc.reference_kind != "experiment" else (
+                f"experiment, the single record {Path(pc.reference.source).name}" + (
+                    " (for timing, impulse, rise time and Sprague-Geers; the peaks are also scored against "
+                    f"{pc.register.n_repetitions} repeated experiments below)" if pc.register is not None else "")),
             "ref_impacts": ref_table, "rows": rows, "figures": [f for f in figs if f], "live": live_fig,
             "per_impact": per_impact, "register": register, "ensembles": _ensemble_context(pc)})
     for t in case.run.snapshot_times:
