@@ -121,7 +121,10 @@ def _jobs(text: str) -> int:
 def cmd_validate(args) -> int:
     from .validate import validate
 
-    return validate(cases=args.cases, solvers=args.solvers, profile=args.profile, runs_root=_runs_root(args),
+    from workbench.solvers.registry import solver_name_of
+
+    solvers = [solver_name_of(s) for s in args.solvers] if args.solvers else None
+    return validate(cases=args.cases, solvers=solvers, profile=args.profile, runs_root=_runs_root(args),
                     report_dir=Path(args.report) if args.report else None, force=args.force,
                     verification=not args.no_verification, update_baseline=args.update_baseline,
                     dry_run=args.dry_run, jobs=_jobs(args.jobs), scheduler=args.scheduler,
@@ -238,6 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "WORKBENCH_DATA_DIRS, folders separated by ':'). Without it a path in a case file that "
                         "leads out of the case file's folder (absolute, '..', a symbolic link) is refused; give it "
                         "before the command: workbench --data-dir DIR show CASE")
+    p.add_argument("--solver-dir", action="append", metavar="DIR",
+                   help="a folder of solver description files (*.toml, docs/outside-solvers.md), or one such file, "
+                        "whose solvers join the table (repeatable; also WORKBENCH_SOLVER_DIRS, separated by ':'); "
+                        "give it before the command: workbench --solver-dir DIR validate")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -250,7 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("run", help="run a case with one solver (prints the run directory)")
     s.add_argument("case", help="built-in case name or path of a .toml case file")
-    s.add_argument("--solver", required=True, help="solver name (see `workbench doctor` for the list)")
+    s.add_argument("--solver", required=True,
+                   help="solver name (see `workbench doctor` for the list) or the path of a solver description "
+                        "file (docs/outside-solvers.md)")
     s.add_argument("--end-time", type=float, help="simulated time in s (default: the case's run.end_time)")
     s.add_argument("--resolution", type=float,
                    help="particle spacing / cell size in m (default: the solver's default for the profile)")
@@ -411,6 +420,10 @@ def main(argv: list[str] | None = None) -> int:
         from workbench.model.inputs import set_data_dirs
 
         set_data_dirs(args.data_dir)
+        if args.solver_dir:
+            from workbench.solvers.registry import use_solver_files
+
+            use_solver_files(args.solver_dir)
         return int(args.func(args) or 0)
     except WorkbenchError as err:
         print(f"workbench: error: {err}", file=sys.stderr)

@@ -45,14 +45,19 @@ def report() -> tuple[str, bool]:
     if missing:
         ok = False
         lines.append(f"  to install: {INSTALL_COMMAND}   (or: workbench install-openfoam)")
-    from workbench.solvers.registry import load_errors, solver_table
+    from workbench.solvers.registry import load_errors, solver_table, unavailable_solvers
 
     lines.append("solvers: (report order; * = in the validation plan)")
     for name, entry in solver_table().items():
         lines.append(f"  {name:16s}{'*' if entry.plan_order is not None else ' '} {entry.description[:90]}")
-    for package, err in load_errors().items():
+        if entry.origin != "built-in":
+            lines.append(f"  {'':17s} from {entry.origin}")
+    for name, why in unavailable_solvers().items():
+        lines.append(f"  {name:16s}  not available: {why}")
+    for source, err in load_errors().items():
         ok = False
-        lines.append(f"  solver package {package} could not be loaded: {err}")
+        what = source if " " in source else f"solver package {source}"
+        lines.append(f"  {what} could not be loaded: {err}")
     return "\n".join(lines), ok
 
 

@@ -6,6 +6,12 @@ workbench. Its class attributes give its row of the table: the name, the class, 
 validation plan (``plan_order``), in the report (``report_order``), its rank as the reference of a
 case without experiment (``reference_rank``) and its colour. Adding a solver is adding a class; no
 list elsewhere names it (Dedalus builds its timestepper registry from the code the same way).
+
+Outside solvers join the same table (:mod:`workbench.outside.sources`): a program described in a
+TOML file (the command adapter) and the ``workbench.solvers`` entry points of installed packages
+(plugins). Each row says where it came from (``origin``); a source that cannot be loaded is one line
+of :func:`load_errors`, and a described solver whose Python modules are missing is in
+:func:`unavailable_solvers` with how to install it, not in the table.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ class SolverEntry:
     colour: str
     line_style: str
     description: str
+    #: "built-in", "description <file>" or "plugin <entry point> (<distribution>)"
+    origin: str = "built-in"
 
 
 def _subclasses(cls: type) -> list[type]:
@@ -43,8 +51,9 @@ def _subclasses(cls: type) -> list[type]:
 
 
 @lru_cache(maxsize=1)
-def _discover() -> tuple[dict[str, SolverEntry], dict[str, str]]:
-    """(name -> entry, package -> import error) over the solver packages."""
+def _discover() -> tuple[dict[str, SolverEntry], dict[str, str], dict[str, str]]:
+    """(name -> entry, source -> load error, name -> why unavailable) over the solver packages and the
+    outside solvers."""
     failed: dict[str, str] = {}
     for info in pkgutil.iter_modules(_package.__path__):
         if not info.ispkg:
@@ -64,8 +73,52 @@ def _discover() -> tuple[dict[str, SolverEntry], dict[str, str]]:
             raise WorkbenchError(f"two solver classes are named {cls.name!r}: {entries[cls.name].cls} and {cls}")
         entries[cls.name] = SolverEntry(cls.name, cls, cls.plan_order, cls.report_order, cls.reference_rank,
                                         cls.colour, cls.line_style, cls.description)
+    unavailable = _add_outside(entries, failed)
     ordered = dict(sorted(entries.items(), key=lambda kv: (kv[1].report_order, kv[0])))
-    return ordered, failed
+    return ordered, failed, unavailable
+
+
+def _add_outside(entries: dict[str, SolverEntry], failed: dict[str, str]) -> dict[str, str]:
+    """Add the described solvers and the plugins to ``entries`` (a name already taken is a load error)."""
+    from workbench.outside.sources import described_solvers, plugin_solvers
+
+    described, errors, unavailable = described_solvers()
+    plugins, plugin_errors = plugin_solvers()
+    failed.update(errors)
+    failed.update(plugin_errors)
+    for found in described + plugins:
+        cls = found.cls
+        if cls.name in entries:
+            failed[found.origin] = f"solver name {cls.name!r} is taken by {entries[cls.name].origin}"
+            continue
+        entries[cls.name] = SolverEntry(cls.name, cls, cls.plan_order, cls.report_order, cls.reference_rank,
+                                        cls.colour, cls.line_style, cls.description, found.origin)
+    return {k: v for k, v in unavailable.items() if k not in entries}
+
+
+def refresh() -> None:
+    """Build the table again (after solver description folders or files were added)."""
+    _discover.cache_clear()
+
+
+def use_solver_files(paths) -> None:
+    """Solver description folders or files named on the command line join the table."""
+    from workbench.outside.sources import add_solver_paths
+
+    add_solver_paths(paths)
+    refresh()
+
+
+def solver_name_of(text: str) -> str:
+    """A solver name, or the path of a solver description file (``--solver path/to/solver.toml``):
+    the file joins the table and its solver's name is returned."""
+    if not text.endswith(".toml"):
+        return text
+    from workbench.outside.description import load_description
+
+    described = load_description(text)  # a bad file: its one-line error
+    use_solver_files([text])
+    return described.name
 
 
 def solver_table() -> dict[str, SolverEntry]:
@@ -78,12 +131,22 @@ def solver_names() -> list[str]:
 
 
 def load_errors() -> dict[str, str]:
-    """Solver packages that could not be imported, with the reason (``workbench doctor`` shows them)."""
+    """Solver packages, description files and plugins that could not be loaded, with the reason
+    (``workbench doctor`` shows them)."""
     return dict(_discover()[1])
 
 
+def unavailable_solvers() -> dict[str, str]:
+    """Described solvers whose Python modules are missing: name -> what is missing and how to install it."""
+    return dict(_discover()[2])
+
+
 def get_solver(name: str) -> Solver:
-    entries, failed = _discover()
+    if name.endswith(".toml"):
+        name = solver_name_of(name)
+    entries, failed, unavailable = _discover()
+    if name in unavailable:
+        raise InputError(None, "--solver", f"solver {name} {unavailable[name]}")
     if name not in entries:
         hint = f"; could not load: {', '.join(f'{k} ({v})' for k, v in failed.items())}" if failed else ""
         raise InputError(None, "--solver", f"unknown solver {name!r}{hint}", ", ".join(entries))
