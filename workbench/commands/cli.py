@@ -97,6 +97,26 @@ def cmd_runs(args) -> int:
     return 0
 
 
+def cmd_import(args) -> int:
+    from workbench.model.case import load_case
+    from workbench.outside.imported import ImportProblems, import_run
+
+    case = load_case(args.case)
+    if args.end_time is not None:
+        case = case.with_end_time(args.end_time)
+    try:
+        record, existed = import_run(case, args.solver, Path(args.probes), Path(args.surfaces) if args.surfaces else None,
+                                     args.note or "", _runs_root(args), args.profile)
+    except ImportProblems as err:  # every problem on its own line, nothing written
+        for line in err.problems:
+            print(f"workbench: error: {line}", file=sys.stderr)
+        return 2
+    if existed:
+        print(f"this file was imported before (same sha256): {record.path}", file=sys.stderr)
+    print(record.path)
+    return 0
+
+
 def cmd_doctor(args) -> int:
     from .doctor import report
 
@@ -269,6 +289,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="run again even if a complete run with this key exists")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser(
+        "import", help="turn results computed elsewhere (probes.csv, surfaces) into a run directory",
+        description="Checks the probes file against the case (columns = t and the case's probes, numbers, time "
+                    "range 0 .. end time; every problem one line, exit 2, nothing written), resamples it onto the "
+                    "case's sample times and writes a complete run directory with its provenance (sha256, import "
+                    "time, note). The run is compared and reported like any run, marked imported.")
+    s.add_argument("case", help="built-in case name or path of a .toml case file")
+    s.add_argument("--solver", required=True, help="the name the run is reported under, e.g. starccm")
+    s.add_argument("--probes", required=True, help="the probes CSV: column t (s) then one column per probe (Pa)")
+    s.add_argument("--surfaces", help="a folder of surface_t{t:.4f}.csv files (columns t, polyline, x, y)")
+    s.add_argument("--note", help="what the results are (code, mesh, machine): kept in meta.json and shown")
+    s.add_argument("--end-time", type=float,
+                   help="the case run to this end time (default: the case's run.end_time); the record must reach it")
+    s.add_argument("--profile", choices=PROFILES, default="default",
+                   help="the profile the run is reported with (default: default)")
+    s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
+    s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("runs", help="list run directories")
     s.add_argument("--case")

@@ -151,20 +151,31 @@ def write_input(path: Path, document: dict[str, Any]) -> None:
 
 
 def read_probes(file: Path, case: Case, shown_as: str) -> tuple[np.ndarray, np.ndarray]:
-    """(t, values[n, probes]) of the program's probes.csv, in the case's probe order, or an
-    :class:`OutputProblem` naming ``shown_as`` and what is wrong (one line)."""
+    """(t, values[n, probes]) of a probes.csv, in the case's probe order, or an
+    :class:`OutputProblem` naming ``shown_as`` and the first thing wrong (one line)."""
+    t, values, problems = check_probes(file, case, shown_as)
+    if problems:
+        raise OutputProblem(problems[0])
+    return t, values
+
+
+def check_probes(file: Path, case: Case, shown_as: str) -> tuple[np.ndarray | None, np.ndarray | None, list[str]]:
+    """(t, values, problems): every problem of a probes.csv against the case, one line each (the
+    columns against the case's probes, the numbers, the time range against the case's)."""
     names = case.probe_names
     expected = ["t"] + names
     if not file.is_file():
-        raise OutputProblem(f"{shown_as}: not written by the program (expected columns {', '.join(expected)})")
+        return None, None, [f"{shown_as}: not written (expected columns {', '.join(expected)})"]
     try:
         df = pd.read_csv(file, dtype=str, keep_default_na=False, comment="#", skipinitialspace=True)
     except pd.errors.EmptyDataError:
-        raise OutputProblem(f"{shown_as}: empty (expected a header {','.join(expected)} and one row per time)") from None
+        return None, None, [f"{shown_as}: empty (expected a header {','.join(expected)} and one row per time)"]
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
         first = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
-        raise OutputProblem(f"{shown_as}: not a CSV table ({first[:120]})") from None
+        return None, None, [f"{shown_as}: not a CSV table ({first[:120]})"]
+    problems = []
     columns = [str(c).strip() for c in df.columns]
+    df.columns = columns
     if columns != expected:
         missing = [c for c in expected if c not in columns]
         extra = [c for c in columns if c not in expected]
@@ -174,34 +185,39 @@ def read_probes(file: Path, case: Case, shown_as: str) -> tuple[np.ndarray, np.n
             why = "; ".join(part for part in (f"missing {', '.join(missing)}" if missing else "",
                                               f"unexpected {', '.join(_short(c) for c in extra[:6])}" if extra else "")
                             if part)
-        raise OutputProblem(f"{shown_as}: columns do not match the case's probes: {why} (expected {', '.join(expected)})")
-    df.columns = columns
+        problems.append(f"{shown_as}: columns do not match the case's probes: {why} (expected {', '.join(expected)})")
     if len(df) < 2:
-        raise OutputProblem(f"{shown_as}: {len(df)} row(s); a record needs at least 2 (t = 0 to the end time)")
-    values = np.empty((len(df), len(expected)))
+        return None, None, problems + [f"{shown_as}: {len(df)} row(s); a record needs at least 2 (t = 0 to the "
+                                       "end time)"]
+    present = [c for c in expected if c in columns]
+    values = np.full((len(df), len(expected)), np.nan)
     for j, col in enumerate(expected):
+        if col not in present:
+            continue
         numbers = pd.to_numeric(df[col], errors="coerce").to_numpy(dtype=float)
         bad = ~np.isfinite(numbers)
         if bad.any():
             row = int(np.argmax(bad))
             what = "not a number" if df[col].iloc[row].strip().lower() not in ("nan", "inf", "-inf", "+inf") else "not finite"
-            raise OutputProblem(f"{shown_as}: column {col}, data row {row + 1}: {what}")
+            problems.append(f"{shown_as}: column {col}, data row {row + 1}: {what}")
         values[:, j] = numbers
+    if "t" not in present or not np.isfinite(values[:, 0]).all():
+        return None, None, problems
     t = values[:, 0]
     steps = np.diff(t)
     if (steps <= 0).any():
         row = int(np.argmax(steps <= 0)) + 2
-        raise OutputProblem(f"{shown_as}: column t does not increase at data row {row} (t = {t[row - 1]:.6g} s after "
-                            f"{t[row - 2]:.6g} s)")
+        problems.append(f"{shown_as}: column t does not increase at data row {row} (t = {t[row - 1]:.6g} s after "
+                        f"{t[row - 2]:.6g} s)")
     first, last = float(case.run.sample_times[0]), float(case.run.sample_times[-1])
     tol = 1e-6 * max(1.0, last) + 1e-9
     if t[0] > first + tol:
-        raise OutputProblem(f"{shown_as}: starts at t = {t[0]:.6g} s, after the first sample time {first:g} s "
-                            "(a record starts at t = 0)")
+        problems.append(f"{shown_as}: starts at t = {t[0]:.6g} s, after the case's first sample time {first:g} s "
+                        "(a record starts at t = 0)")
     if t[-1] < last - tol:
-        raise OutputProblem(f"{shown_as}: ends at t = {t[-1]:.6g} s, before the case's last sample time {last:g} s "
-                            f"(end time {case.run.end_time:g} s): a partial record")
-    return t, values[:, 1:]
+        problems.append(f"{shown_as}: ends at t = {t[-1]:.6g} s, before the case's last sample time {last:g} s "
+                        f"(end time {case.run.end_time:g} s): a partial record")
+    return t, values[:, 1:], problems
 
 
 def _short(text: str, limit: int = 24) -> str:

@@ -148,7 +148,7 @@ def _check_command(table: TomlTable, command: Any) -> tuple[str, ...]:
                               "{{ and }} for literal braces") from None
         for f in fields:
             if f not in PLACEHOLDERS:
-                raise table.error(key, f"unknown placeholder {{{shown(f, 30)}}} in {shown(arg)}",
+                raise table.error(key, f"unknown placeholder {{{f[:30]}}} in {shown(arg)}",
                                   " ".join(f"{{{p}}}" for p in PLACEHOLDERS))
             used.add(f)
     if "input" not in used:

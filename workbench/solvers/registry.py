@@ -156,14 +156,15 @@ def get_solver(name: str) -> Solver:
 def plan_solvers() -> list[str]:
     """The solvers of the validation plan, in plan order."""
     entries = _discover()[0]
-    return [e.name for e in sorted(entries.values(), key=lambda e: e.plan_order) if e.plan_order is not None]
+    return [e.name for e in sorted((e for e in entries.values() if e.plan_order is not None),
+                                   key=lambda e: e.plan_order)]
 
 
 def reference_order() -> list[str]:
     """Solvers that may stand as the reference of a case without experiment, first choice first."""
     entries = _discover()[0]
-    return [e.name for e in sorted(entries.values(), key=lambda e: e.reference_rank)
-            if e.reference_rank is not None]
+    return [e.name for e in sorted((e for e in entries.values() if e.reference_rank is not None),
+                                   key=lambda e: e.reference_rank)]
 
 
 def report_rank(name: str) -> int:
