@@ -197,7 +197,13 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
 
             experiment_for_case(case)
     full_plan = [e.solver for e in validation_plan()]
+    from workbench.solvers.registry import unavailable_solvers
+
+    unavailable = unavailable_solvers()  # described solvers whose modules are missing: say how to install
     if solvers:
+        for s in solvers:
+            if s in unavailable:
+                raise InputError(None, "--solvers", f"{s} {unavailable[s]}")
         unknown = [s for s in solvers if s not in full_plan]
         if unknown:
             raise InputError(None, "--solvers", f"not in the validation plan: {', '.join(unknown)}",
@@ -209,6 +215,8 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
     tasks = build_tasks(case_names, chosen, profile, verification, convergence)
     expected = expected_costs(tasks, runs_root, force)
     print_plan(tasks, expected, profile)
+    for name, why in unavailable.items():
+        print(f"validate: {name} is not in the plan: {why}", file=sys.stderr)
     if dry_run:
         return 0
 
