@@ -333,3 +333,40 @@ def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(t
     rec = run_case(load_case("case1").with_end_time(0.05), "flatline", runs_root=tmp_path / "runs",
                    show_progress=False).record
     assert rec.complete and rec.probes()["P1"].iloc[0] == pytest.approx(998.2 * 9.81 * 0.10)
+
+
+# --------------------------------------------------------------------------------------------
+# PySPH, the first outside solver (workbench/outside/descriptions/pysph.toml)
+# --------------------------------------------------------------------------------------------
+
+
+def test_pysph_is_available_or_doctor_says_how_to_install_it():
+    registry.refresh()
+    if "pysph" in registry.solver_names():
+        assert registry.solver_table()["pysph"].origin.endswith("workbench/outside/descriptions/pysph.toml")
+        return
+    why = registry.unavailable_solvers()["pysph"]
+    assert "not installed" in why and "pip install '.[pysph]'" in why
+    with pytest.raises(InputError, match=r"pip install '\.\[pysph\]'"):
+        registry.get_solver("pysph")
+
+
+@pytest.mark.skipif(os.environ.get("WORKBENCH_REQUIRE_PYSPH") != "1" and not __import__("importlib").util.find_spec(
+    "pysph"), reason="PySPH is not installed (pip install '.[pysph]')")
+def test_pysph_runs_the_dam_break_verification_check_end_to_end(tmp_path):
+    """The verification check as validate runs it: PySPH at the check's spacing (a x 2a column, 30 particles
+    across), the surge front at the four measured instants of Martin & Moyce (1952) within 10 %.
+    Measured here: largest error 1.9 % (Z = 1.20, 1.50, 2.33, 3.04 against 1.22, 1.47, 2.29, 3.00), about a
+    minute of wall time including PySPH's first compilation."""
+    registry.refresh()
+    from workbench.execution.plan import run_task
+    from workbench.verification import verification_rows, verification_tasks
+
+    task = next(t for t in verification_tasks(["pysph"], "default") if t.purpose == "verification:dam_break")
+    result = run_task(task, tmp_path / "runs", show_progress=False)
+    assert result.status == "complete", result.reason
+    row = verification_rows([result])[0]
+    assert row["passed"] and row["value"] < 5.0, row
+    rec = RunRecord(result.run_dir)
+    assert rec.meta["counts"]["fluid_particles"] == 30 * 60 and rec.meta["steps"] > 1000
+    assert len(rec.snapshot_files("surface_t*.csv")) == 4

@@ -35,6 +35,7 @@ from typing import Any
 
 from workbench.errors import InputError, SolverFailure
 from workbench.model.case import Case
+from workbench.model.inputs import shown
 from workbench.solvers.base import Solver, SolverResult, saturating_count
 
 from .contract import INPUT_FILE, PROBES_FILE, SNAPSHOT_FOLDER, OutputProblem, check_surfaces, input_document, \
@@ -61,6 +62,16 @@ class CommandSolver(Solver):
             raise InputError(self.described.path, "requires",
                              f"solver {self.name} needs the Python module(s) {', '.join(missing)}, not installed",
                              self.described.install or f"pip install {' '.join(missing)}")
+
+    def check_settings(self, case: Case, settings: dict[str, Any]) -> None:
+        """The description's [choices] and [ranges]."""
+        for key, allowed in self.described.choices.items():
+            if settings[key] not in allowed:
+                raise InputError(None, f"--set {key}", f"unknown value {shown(settings[key])}",
+                                 " | ".join(f'"{c}"' for c in allowed))
+        for key, (lo, hi) in self.described.ranges.items():
+            if not lo <= settings[key] <= hi:
+                raise InputError(None, f"--set {key}", f"{settings[key]:g} is out of range", f"{lo:g} <= {key} <= {hi:g}")
 
     def element_count(self, case: Case, settings: dict[str, Any]) -> int:
         values = {"water_area": case.water.area, "tank_length": case.tank.length, "tank_height": case.tank.height,

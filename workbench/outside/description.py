@@ -21,6 +21,12 @@
     [settings_help]                      # optional: one line per setting
     resolution = "particle spacing (m)"
 
+    [choices]                            # optional: the allowed values of a text setting
+    scheme = ["wcsph", "edac"]
+
+    [ranges]                             # optional: [min, max] of a number setting
+    resolution = [0.001, 0.1]
+
     [profiles.quick]                     # optional: the quick profile's changes to the defaults
     resolution = 0.02
 
@@ -52,8 +58,8 @@ from workbench.model.inputs import NAME_RULE, TomlTable, is_name, read_toml, sho
 
 PLACEHOLDERS = ("input", "output", "solver_dir", "python")
 TOP_KEYS = ("name", "version", "description", "command", "time_limit_s", "motion_sample_rate_hz", "element_name",
-            "element_count", "max_elements", "requires", "install", "settings", "settings_help", "profiles",
-            "workbench")
+            "element_count", "max_elements", "requires", "install", "settings", "settings_help", "choices", "ranges",
+            "profiles", "workbench")
 WORKBENCH_KEYS = ("plan", "plan_order", "report_order", "colour", "line_style", "reference_rank")
 #: the time limit's range (s): a second to a week
 TIME_LIMIT_RANGE = (0.1, 7 * 86400.0)
@@ -78,6 +84,8 @@ class SolverDescription:
     settings: dict[str, Any]
     settings_help: dict[str, str]
     profiles: dict[str, dict[str, Any]]
+    choices: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     element_name: str = "elements"
     element_count: str | None = None
     max_elements: int | None = None
@@ -245,6 +253,29 @@ def load_description(path: str | Path) -> SolverDescription:
             if not isinstance(v, str):
                 raise ht.error(key, f"must be a string, got {type(v).__name__}")
             helps[key] = v
+    choices: dict[str, tuple[str, ...]] = {}
+    ct = top.table("choices", required=False)
+    if ct is not None:
+        for key, v in ct.data.items():
+            if not isinstance(settings.get(key), str) or isinstance(settings.get(key), bool):
+                raise ct.error(key, "is not a text setting of [settings]",
+                               ", ".join(k for k, d in settings.items() if isinstance(d, str)) or "none")
+            if not isinstance(v, list) or not v or not all(isinstance(c, str) for c in v) or settings[key] not in v:
+                raise ct.error(key, f"must be a list of strings holding the default {shown(settings[key])}")
+            choices[key] = tuple(v)
+    ranges: dict[str, tuple[float, float]] = {}
+    rt = top.table("ranges", required=False)
+    if rt is not None:
+        for key in rt.data:
+            d = settings.get(key)
+            if isinstance(d, bool) or not isinstance(d, (int, float)):
+                raise rt.error(key, "is not a number setting of [settings]",
+                               ", ".join(k for k, x in settings.items() if isinstance(x, (int, float))
+                                         and not isinstance(x, bool)) or "none")
+            lo, hi = rt.pair(key)
+            if not lo <= d <= hi:
+                raise rt.error(key, f"[{lo:g}, {hi:g}] does not hold the default {d:g}")
+            ranges[key] = (lo, hi)
     profiles: dict[str, dict[str, Any]] = {}
     pt = top.table("profiles", required=False)
     if pt is not None:
@@ -294,7 +325,7 @@ def load_description(path: str | Path) -> SolverDescription:
         colour = place.text("colour", required=False)
         line_style = place.text("line_style", "-", choices=("-", "--", "-.", ":"))
     return SolverDescription(path, name, version.strip(), description or "", command, time_limit, rate, settings,
-                             helps, profiles, element_name, element_count, max_elements, tuple(requires),
+                             helps, profiles, choices, ranges, element_name, element_count, max_elements, tuple(requires),
                              install or "", plan_order, report_order, reference_rank, colour, line_style,
                              hashlib.sha256(path.read_bytes()).hexdigest())
 
