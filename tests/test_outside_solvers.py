@@ -31,13 +31,16 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "examples" / "outside"
 
 
-@pytest.fixture
-def solver_dirs(monkeypatch):
-    """A clean WORKBENCH_SOLVER_DIRS for the test; the table is rebuilt before and after."""
-    monkeypatch.delenv("WORKBENCH_SOLVER_DIRS", raising=False)
+@pytest.fixture(autouse=True)
+def solver_dirs():
+    """A clean WORKBENCH_SOLVER_DIRS for every test here (``--solver-dir`` and ``--solver FILE.toml`` add to
+    it); the variable and the table are restored afterwards."""
+    before = os.environ.pop("WORKBENCH_SOLVER_DIRS", None)
     registry.refresh()
     yield lambda *paths: registry.use_solver_files(paths)
-    monkeypatch.delenv("WORKBENCH_SOLVER_DIRS", raising=False)
+    os.environ.pop("WORKBENCH_SOLVER_DIRS", None)
+    if before is not None:
+        os.environ["WORKBENCH_SOLVER_DIRS"] = before
     registry.refresh()
 
 
@@ -292,9 +295,23 @@ def test_an_import_names_every_problem_on_its_own_line_and_writes_nothing(tmp_pa
 # --------------------------------------------------------------------------------------------
 
 
-def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(tmp_path, monkeypatch, capsys,
-                                                                                solver_dirs):
+@pytest.fixture
+def plugin_site(tmp_path, solver_dirs):
+    """A folder on sys.path for a fake installed distribution; the table is rebuilt without it afterwards."""
+    import importlib
+
     site = tmp_path / "site"
+    site.mkdir()
+    sys.path.insert(0, str(site))
+    importlib.invalidate_caches()
+    yield site
+    sys.path.remove(str(site))
+    sys.modules.pop("fake_plugin_solver", None)
+    registry.refresh()
+
+
+def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(plugin_site, tmp_path, capsys):
+    site = plugin_site
     dist = site / "fake_sloshing_plugin-2.1.dist-info"
     dist.mkdir(parents=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: fake-sloshing-plugin\nVersion: 2.1\n")
@@ -318,7 +335,6 @@ def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(t
                     run_dir.sampler.push(t, values)
                 return SolverResult(steps=1)
         """))
-    monkeypatch.syspath_prepend(str(site))
     registry.refresh()
     table = registry.solver_table()
     assert table["flatline"].origin == "plugin flatline = fake_plugin_solver:FlatLine (fake-sloshing-plugin 2.1)"
@@ -370,3 +386,5 @@ def test_pysph_runs_the_dam_break_verification_check_end_to_end(tmp_path):
     rec = RunRecord(result.run_dir)
     assert rec.meta["counts"]["fluid_particles"] == 30 * 60 and rec.meta["steps"] > 1000
     assert len(rec.snapshot_files("surface_t*.csv")) == 4
+    com = rec.centre_of_mass()  # the program's centre_of_mass.csv, kept as the run's table
+    assert com is not None and com["x_m"].iloc[-1] > com["x_m"].iloc[0] + 0.02  # the column has collapsed

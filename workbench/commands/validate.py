@@ -125,6 +125,8 @@ def _kin(solver_name: str) -> tuple[str, ...]:
 
     table = solver_table()
     package = table[solver_name].cls.__module__.rsplit(".", 1)[0]
+    if not package.startswith("workbench.solvers."):  # an outside solver (a description, a plugin) has no kin
+        return (solver_name,)
     return tuple(name for name, entry in table.items() if entry.cls.__module__.rsplit(".", 1)[0] == package)
 
 

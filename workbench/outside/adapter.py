@@ -11,8 +11,8 @@ report treat it like ours. Its ``run``:
    the steps and counts, every other line goes to ``outside/stdout.log``; stderr goes to
    ``outside/stderr.log``;
 3. stops the program's process group when the description's ``time_limit_s`` has passed;
-4. on exit status 0 checks ``outside/probes.csv`` (columns, numbers, time range) and the surface
-   files, resamples the probes onto the case's sample times and copies the snapshots.
+4. on exit status 0 checks ``outside/probes.csv`` (columns, numbers, time range), the surface
+   files and the optional ``centre_of_mass.csv`` (kept as the run's centre-of-mass table), resamples the probes onto the case's sample times and copies the snapshots.
 
 Any failure (non-zero exit, signal, time limit, a missing, malformed or partial probes.csv) is a
 :class:`~workbench.errors.SolverFailure` whose one-line message names the file and the problem and
@@ -38,8 +38,8 @@ from workbench.model.case import Case
 from workbench.model.inputs import shown
 from workbench.solvers.base import Solver, SolverResult, saturating_count
 
-from .contract import INPUT_FILE, PROBES_FILE, SNAPSHOT_FOLDER, OutputProblem, check_surfaces, input_document, \
-    parse_progress_line, read_probes, write_input
+from .contract import CENTRE_OF_MASS_FILE, INPUT_FILE, PROBES_FILE, SNAPSHOT_FOLDER, OutputProblem, check_surfaces, \
+    input_document, parse_progress_line, read_centre_of_mass, read_probes, write_input
 from .description import PALETTE, SolverDescription
 
 OUTPUT_FOLDER = "outside"
@@ -159,9 +159,14 @@ class CommandSolver(Solver):
         try:
             t, values = read_probes(output / PROBES_FILE, case, shown_as)
             surfaces = check_surfaces(output / SNAPSHOT_FOLDER, f"{OUTPUT_FOLDER}/{SNAPSHOT_FOLDER}")
+            centre = read_centre_of_mass(output / CENTRE_OF_MASS_FILE, f"{OUTPUT_FOLDER}/{CENTRE_OF_MASS_FILE}")
         except OutputProblem as err:
             raise SolverFailure(f"{self.name}: {err}{_last_line(stderr_tail)}", time=where, log_tail=tail) from None
         run_dir.sampler.push_series(t, values)
+        if centre is not None:
+            from workbench.rundir.directory import CENTRE_OF_MASS_TABLE
+
+            run_dir.write_table(CENTRE_OF_MASS_TABLE, centre)
         snapshots = output / SNAPSHOT_FOLDER
         if snapshots.is_dir():
             for f in sorted(snapshots.iterdir()):

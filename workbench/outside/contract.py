@@ -11,6 +11,8 @@ Out: the program writes into its output folder
 - ``probes.csv``: column ``t`` (s, increasing, from 0 to at least the last sample time) then one
   column per probe, named as in the case, gauge pressure in Pa; checked by :func:`read_probes`
   and resampled (linearly) onto the case's sample times;
+- optionally ``centre_of_mass.csv`` (columns ``t, x_m, y_m``: the water's centre of mass in the
+  tank frame; the free-sloshing check fits its period to it where it is given);
 - optionally ``snapshots/surface_t{t:.4f}.csv`` (columns ``t, polyline, x, y``, tank frame) and any
   VTU files, copied into the run's ``snapshots/``;
 
@@ -41,6 +43,8 @@ INPUT_FILE = "input.json"
 PROBES_FILE = "probes.csv"
 SNAPSHOT_FOLDER = "snapshots"
 SURFACE_COLUMNS = ("t", "polyline", "x", "y")
+CENTRE_OF_MASS_FILE = "centre_of_mass.csv"
+CENTRE_OF_MASS_COLUMNS = ("t", "x_m", "y_m")
 BODY_FORCE_FORMULA = (
     "f(r, v, t) = (fx0, fy0) + alpha * (sy, -sx) + omega^2 * (sx, sy) + 2 * omega * (vy, -vx), "
     "s = r - pivot, r the tank-frame position, v the tank-frame (relative) velocity: gravity and the "
@@ -135,6 +139,8 @@ def input_document(case: Case, solver_name: str, solver_version: str, settings: 
             "probes_columns": ["t"] + case.probe_names,
             "snapshot_surface_files": [f"{SNAPSHOT_FOLDER}/{surface_stem(t)}.csv" for t in run.snapshot_times],
             "surface_columns": list(SURFACE_COLUMNS),
+            "centre_of_mass_csv": CENTRE_OF_MASS_FILE,
+            "centre_of_mass_columns": list(CENTRE_OF_MASS_COLUMNS),
             "progress_line": "@progress t=<simulated time in s> [free text]",
             "result_line": "@result steps=<int> [<count name>=<int> ...]",
         },
@@ -237,6 +243,23 @@ def check_surfaces(folder: Path, shown_as: str) -> list[Path]:
         if [str(c).strip() for c in header] != list(SURFACE_COLUMNS):
             raise OutputProblem(f"{shown_as}/{f.name}: columns must be {', '.join(SURFACE_COLUMNS)}")
     return files
+
+
+def read_centre_of_mass(file: Path, shown_as: str) -> pd.DataFrame | None:
+    """The program's centre_of_mass.csv (None when it wrote none), checked: its columns, finite numbers,
+    increasing t."""
+    if not file.is_file():
+        return None
+    try:
+        df = pd.read_csv(file)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError):
+        raise OutputProblem(f"{shown_as}: not a CSV table (expected columns {', '.join(CENTRE_OF_MASS_COLUMNS)})") from None
+    if [str(c).strip() for c in df.columns] != list(CENTRE_OF_MASS_COLUMNS):
+        raise OutputProblem(f"{shown_as}: columns must be {', '.join(CENTRE_OF_MASS_COLUMNS)}")
+    values = df.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    if len(values) < 2 or not np.isfinite(values).all() or (np.diff(values[:, 0]) <= 0).any():
+        raise OutputProblem(f"{shown_as}: needs at least 2 rows of finite numbers with t increasing")
+    return pd.DataFrame(values, columns=list(CENTRE_OF_MASS_COLUMNS))
 
 
 def parse_progress_line(line: str) -> tuple[str, Any] | None:

@@ -30,6 +30,8 @@ and each particle's pressure is carried to the wall with it. A probe with no flu
 (dry). Rows are written at the first step at or after each probe sample time (the workbench
 interpolates onto the sample times).
 
+**Centre of mass** of the fluid particles (equal masses) at the same times: ``centre_of_mass.csv``.
+
 **Free surface.** At each snapshot time the upper envelope of the fluid particles over columns one
 spacing wide, from the leftmost to the rightmost particle, as one polyline
 (``snapshots/surface_t{t:.4f}.csv``).
@@ -208,6 +210,7 @@ def main(input_path: str, output: str) -> int:
 
     probes = Probes(job, h, rho0)
     out_rows: list[list[float]] = []
+    centre_rows: list[tuple[float, float, float]] = []
     state = {"next_sample": 0.0, "next_snap": 0, "last_print": 0.0, "steps": 0, "t_wall": time.perf_counter()}
     os.makedirs(os.path.join(output, "snapshots"), exist_ok=True)
 
@@ -263,6 +266,7 @@ def main(input_path: str, output: str) -> int:
             f = self.fluid
             x, y, p = f.get("x", "y", "p")
             out_rows.append([t] + probes.values(x, y, p, force_at(t)))
+            centre_rows.append((t, float(np.mean(x)), float(np.mean(y))))  # equal masses
 
         def pre_step(self, solver):
             if not out_rows:
@@ -308,6 +312,10 @@ def main(input_path: str, output: str) -> int:
         w.writerow(["t"] + probes.names)
         for row in out_rows:
             w.writerow([f"{row[0]:.9g}"] + [f"{v:.6f}" for v in row[1:]])
+    with open(os.path.join(output, "centre_of_mass.csv"), "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "x_m", "y_m"])
+        w.writerows([f"{t:.9g}", f"{x:.9g}", f"{y:.9g}"] for t, x, y in centre_rows)
     wall = time.perf_counter() - state["t_wall"]
     _log(f"pysph_app: {state['steps']} steps in {wall:.1f} s wall ({len(xf) * state['steps'] / max(wall, 1e-9):.4g} "
          "fluid particle-steps/s, compilation included)")
