@@ -388,3 +388,28 @@ def test_pysph_runs_the_dam_break_verification_check_end_to_end(tmp_path):
     assert len(rec.snapshot_files("surface_t*.csv")) == 4
     com = rec.centre_of_mass()  # the program's centre_of_mass.csv, kept as the run's table
     assert com is not None and com["x_m"].iloc[-1] > com["x_m"].iloc[0] + 0.02  # the column has collapsed
+
+
+def test_the_documented_body_force_formula_gives_the_motion_modules_force_for_a_roll():
+    """An outside program that follows the formula of the JSON input feels exactly what our solvers feel:
+    spheric10's measured roll (Euler, centrifugal and Coriolis terms all non-zero)."""
+    from workbench.model.motion import TankMotion
+    from workbench.outside.contract import input_document
+
+    case = load_case("spheric10").with_end_time(3.0)
+    job = input_document(case, "x", "1", {}, 1000.0, Path("/tmp"))
+    m, bf = job["motion"], job["motion"]["body_force"]
+    motion = TankMotion.from_case(case)
+    rng = np.random.default_rng(4)
+    for k in rng.integers(0, m["count"], 20):
+        t = m["t"][k]
+        r, v = rng.uniform([0, 0], [0.9, 0.5]), rng.uniform(-1, 1, 2)
+        s = r - np.array(m["pivot"])
+        fx0, fy0, om, al = bf["fx0"][k], bf["fy0"][k], bf["omega"][k], bf["alpha"][k]
+        documented = np.array([fx0 + al * s[1] + om**2 * s[0] + 2 * om * v[1],
+                               fy0 - al * s[0] + om**2 * s[1] - 2 * om * v[0]])
+        np.testing.assert_allclose(documented, motion.body_force(r, t, v), rtol=1e-12, atol=1e-12)
+    assert max(abs(a) for a in bf["alpha"]) > 0.1 and max(abs(w) for w in bf["omega"]) > 0.1
+    for ex in job["body_force_examples"]:
+        np.testing.assert_allclose(ex["force"], motion.body_force(np.array(ex["point"]), ex["t"],
+                                                                  np.array(ex["velocity"])), rtol=1e-12)
