@@ -121,7 +121,8 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
         "probes": case.probes,
         "experiment": None if exp is None else f"{exp.citation} ({exp.folder})",
         "experiment_note": case.experiment.note,
-        "runs": [{"solver": f"{s} (imported)" if r.meta.get("imported") else s, "status": run_status(r), "resolution": _fmt(r.meta.get("resolution"), 4),
+        "runs": [{"solver": f"{s} (imported)" if r.meta.get("imported") else s,  # workbench import: marked
+                  "status": run_status(r), "resolution": _fmt(r.meta.get("resolution"), 4),
                   "counts": format_counts(r.meta.get("counts")),
                   "steps": r.meta.get("steps"), "wall": r.meta.get("wall_time_s"),
                   "hf": _fmt(cmp.pooled_hf.get(s)),
