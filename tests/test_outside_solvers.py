@@ -288,6 +288,10 @@ def test_an_import_names_every_problem_on_its_own_line_and_writes_nothing(tmp_pa
     assert "columns do not match the case's probes: missing P4; unexpected P9" in lines[0]
     assert "ends at t = 1 s, before the case's last sample time 2 s" in lines[1]
     assert not (tmp_path / "runs").exists()
+    code = main(["import", "case1", "--end-time", "2", "--solver", "levelset", "--probes", str(csv),
+                 "--runs", str(tmp_path / "runs")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "levelset is a solver of the workbench" in err and "levelset-imported" in err
 
 
 # --------------------------------------------------------------------------------------------
@@ -365,6 +369,27 @@ def test_pysph_is_available_or_doctor_says_how_to_install_it():
     assert "not installed" in why and "pip install '.[pysph]'" in why
     with pytest.raises(InputError, match=r"pip install '\.\[pysph\]'"):
         registry.get_solver("pysph")
+
+
+def test_without_its_modules_an_outside_solver_is_listed_with_how_to_install_it(monkeypatch, capsys, tmp_path):
+    from workbench.outside.description import SolverDescription
+
+    real = SolverDescription.missing_requirements
+    monkeypatch.setattr(SolverDescription, "missing_requirements",
+                        lambda self: ["pysph"] if self.name == "pysph" else real(self))
+    registry.refresh()
+    assert "pysph" not in registry.solver_names() and "pysph" not in registry.plan_solvers()
+    assert main(["doctor"]) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("pysph")]
+    assert len(line) == 1 and "not available: needs the Python module(s) pysph, not installed" in line[0]
+    assert "to install: pip install '.[pysph]'" in line[0]
+    assert main(["validate", "--cases", "case1", "--solvers", "linear", "--dry-run", "--no-verification",
+                 "--runs", str(tmp_path / "runs")]) == 0
+    assert "validate: pysph is not in the plan: needs the Python module(s) pysph" in capsys.readouterr().err
+    assert main(["run", "case1", "--solver", "pysph", "--runs", str(tmp_path / "runs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install '.[pysph]'" in err
+    registry.refresh()
 
 
 @pytest.mark.skipif(os.environ.get("WORKBENCH_REQUIRE_PYSPH") != "1" and not __import__("importlib").util.find_spec(

@@ -56,6 +56,11 @@ def import_run(case: Case, solver: str, probes_file: Path, surfaces: Path | None
 
     if not is_name(solver):
         raise InputError(None, "--solver", f"{solver!r} is not a usable solver name", NAME_RULE)
+    from workbench.solvers.registry import solver_names
+
+    if solver in solver_names():  # an import must not pass for (or hide) the runs of a solver of the table
+        raise InputError(None, "--solver", f"{solver} is a solver of the workbench; imported results need a name "
+                         "of their own", f"another name, e.g. {solver}-imported")
     if profile not in PROFILES:
         raise InputError(None, "--profile", f"unknown profile {profile!r}", " | ".join(PROFILES))
     probes_file = Path(probes_file)
