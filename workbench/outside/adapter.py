@@ -174,7 +174,7 @@ class CommandSolver(Solver):
                     shutil.copy2(f, run_dir.snapshot_dir / f.name)
         steps = int(result.pop("steps", 0))
         return SolverResult(steps=steps, counts=result, resolution=settings.get("resolution"),
-                            details={"command": argv, "exit_status": code, "program_wall_time_s": round(wall, 3),
+                            details={"command": list(d.command), "python": sys.executable, "exit_status": code, "program_wall_time_s": round(wall, 3),
                                      "program_rows": int(len(t)), "surfaces": len(surfaces),
                                      "description_file": str(d.path), "description_sha256": d.sha256})
 
