@@ -7,7 +7,6 @@ lying programs. Each failure must be a failed run with a one-line reason naming 
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import textwrap

@@ -53,7 +53,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.errors import InputError
 from workbench.model.inputs import NAME_RULE, TomlTable, is_name, read_toml, shown
 
 PLACEHOLDERS = ("input", "output", "solver_dir", "python")
