@@ -105,8 +105,9 @@ def cmd_import(args) -> int:
     if args.end_time is not None:
         case = case.with_end_time(args.end_time)
     try:
-        record, existed = import_run(case, args.solver, Path(args.probes), Path(args.surfaces) if args.surfaces else None,
-                                     args.note or "", _runs_root(args), args.profile)
+        surfaces = Path(args.surfaces) if args.surfaces else None
+        record, existed = import_run(case, args.solver, Path(args.probes), surfaces, args.note or "", _runs_root(args),
+                                     args.profile)
     except ImportProblems as err:  # every problem on its own line, nothing written
         for line in err.problems:
             print(f"workbench: error: {line}", file=sys.stderr)
