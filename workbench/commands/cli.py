@@ -97,6 +97,27 @@ def cmd_runs(args) -> int:
     return 0
 
 
+def cmd_import(args) -> int:
+    from workbench.model.case import load_case
+    from workbench.outside.imported import ImportProblems, import_run
+
+    case = load_case(args.case)
+    if args.end_time is not None:
+        case = case.with_end_time(args.end_time)
+    try:
+        surfaces = Path(args.surfaces) if args.surfaces else None
+        record, existed = import_run(case, args.solver, Path(args.probes), surfaces, args.note or "", _runs_root(args),
+                                     args.profile)
+    except ImportProblems as err:  # every problem on its own line, nothing written
+        for line in err.problems:
+            print(f"workbench: error: {line}", file=sys.stderr)
+        return 2
+    if existed:
+        print(f"this file was imported before (same sha256): {record.path}", file=sys.stderr)
+    print(record.path)
+    return 0
+
+
 def cmd_doctor(args) -> int:
     from .doctor import report
 
@@ -121,7 +142,10 @@ def _jobs(text: str) -> int:
 def cmd_validate(args) -> int:
     from .validate import validate
 
-    return validate(cases=args.cases, solvers=args.solvers, profile=args.profile, runs_root=_runs_root(args),
+    from workbench.solvers.registry import solver_name_of
+
+    solvers = [solver_name_of(s) for s in args.solvers] if args.solvers else None
+    return validate(cases=args.cases, solvers=solvers, profile=args.profile, runs_root=_runs_root(args),
                     report_dir=Path(args.report) if args.report else None, force=args.force,
                     verification=not args.no_verification, update_baseline=args.update_baseline,
                     dry_run=args.dry_run, jobs=_jobs(args.jobs), scheduler=args.scheduler,
@@ -253,6 +277,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "WORKBENCH_DATA_DIRS, folders separated by ':'). Without it a path in a case file that "
                         "leads out of the case file's folder (absolute, '..', a symbolic link) is refused; give it "
                         "before the command: workbench --data-dir DIR show CASE")
+    p.add_argument("--solver-dir", action="append", metavar="DIR",
+                   help="a folder of solver description files (*.toml, docs/outside-solvers.md), or one such file, "
+                        "whose solvers join the table (repeatable; also WORKBENCH_SOLVER_DIRS, separated by ':'); "
+                        "give it before the command: workbench --solver-dir DIR validate")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -265,7 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("run", help="run a case with one solver (prints the run directory)")
     s.add_argument("case", help="built-in case name or path of a .toml case file")
-    s.add_argument("--solver", required=True, help="solver name (see `workbench doctor` for the list)")
+    s.add_argument("--solver", required=True,
+                   help="solver name (see `workbench doctor` for the list) or the path of a solver description "
+                        "file (docs/outside-solvers.md)")
     s.add_argument("--end-time", type=float, help="simulated time in s (default: the case's run.end_time)")
     s.add_argument("--resolution", type=float,
                    help="particle spacing / cell size in m (default: the solver's default for the profile)")
@@ -275,6 +305,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="run again even if a complete run with this key exists")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser(
+        "import", help="turn results computed elsewhere (probes.csv, surfaces) into a run directory",
+        description="Checks the probes file against the case (columns = t and the case's probes, numbers, time "
+                    "range 0 .. end time; every problem one line, exit 2, nothing written), resamples it onto the "
+                    "case's sample times and writes a complete run directory with its provenance (sha256, import "
+                    "time, note). The run is compared and reported like any run, marked imported.")
+    s.add_argument("case", help="built-in case name or path of a .toml case file")
+    s.add_argument("--solver", required=True, help="the name the run is reported under, e.g. starccm")
+    s.add_argument("--probes", required=True, help="the probes CSV: column t (s) then one column per probe (Pa)")
+    s.add_argument("--surfaces", help="a folder of surface_t{t:.4f}.csv files (columns t, polyline, x, y)")
+    s.add_argument("--note", help="what the results are (code, mesh, machine): kept in meta.json and shown")
+    s.add_argument("--end-time", type=float,
+                   help="the case run to this end time (default: the case's run.end_time); the record must reach it")
+    s.add_argument("--profile", choices=PROFILES, default="default",
+                   help="the profile the run is reported with (default: default)")
+    s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
+    s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("runs", help="list run directories")
     s.add_argument("--case")
@@ -450,6 +498,10 @@ def main(argv: list[str] | None = None) -> int:
         from workbench.model.inputs import set_data_dirs
 
         set_data_dirs(args.data_dir)
+        if args.solver_dir:
+            from workbench.solvers.registry import use_solver_files
+
+            use_solver_files(args.solver_dir)
         return int(args.func(args) or 0)
     except WorkbenchError as err:
         print(f"workbench: error: {err}", file=sys.stderr)
