@@ -21,8 +21,8 @@ from workbench.commands.cli import main
 from workbench.errors import InputError, RunFailed
 from workbench.execution.runner import run_case
 from workbench.model.case import load_case
-from workbench.outside.contract import BODY_FORCE_FORMULA, load_input
-from workbench.outside.description import load_description
+from workbench.solvers.outside.contract import BODY_FORCE_FORMULA, load_input
+from workbench.solvers.outside.description import load_description
 from workbench.rundir.directory import RunRecord, find_runs
 from workbench.solvers import registry
 
@@ -355,14 +355,14 @@ def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(p
 
 
 # --------------------------------------------------------------------------------------------
-# PySPH, the first outside solver (workbench/outside/descriptions/pysph.toml)
+# PySPH, the first outside solver (workbench/solvers/outside/descriptions/pysph.toml)
 # --------------------------------------------------------------------------------------------
 
 
 def test_pysph_is_available_or_doctor_says_how_to_install_it():
     registry.refresh()
     if "pysph" in registry.solver_names():
-        assert registry.solver_table()["pysph"].origin.endswith("workbench/outside/descriptions/pysph.toml")
+        assert registry.solver_table()["pysph"].origin.endswith("workbench/solvers/outside/descriptions/pysph.toml")
         return
     why = registry.unavailable_solvers()["pysph"]
     assert "not installed" in why and "pip install '.[pysph]'" in why
@@ -371,7 +371,7 @@ def test_pysph_is_available_or_doctor_says_how_to_install_it():
 
 
 def test_without_its_modules_an_outside_solver_is_listed_with_how_to_install_it(monkeypatch, capsys, tmp_path):
-    from workbench.outside.description import SolverDescription
+    from workbench.solvers.outside.description import SolverDescription
 
     real = SolverDescription.missing_requirements
     monkeypatch.setattr(SolverDescription, "missing_requirements",
@@ -418,7 +418,7 @@ def test_the_documented_body_force_formula_gives_the_motion_modules_force_for_a_
     """An outside program that follows the formula of the JSON input feels exactly what our solvers feel:
     spheric10's measured roll (Euler, centrifugal and Coriolis terms all non-zero)."""
     from workbench.model.motion import TankMotion
-    from workbench.outside.contract import input_document
+    from workbench.solvers.outside.contract import input_document
 
     case = load_case("spheric10").with_end_time(3.0)
     job = input_document(case, "x", "1", {}, 1000.0, Path("/tmp"))

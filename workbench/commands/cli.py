@@ -99,7 +99,7 @@ def cmd_runs(args) -> int:
 
 def cmd_import(args) -> int:
     from workbench.model.case import load_case
-    from workbench.outside.imported import ImportProblems, import_run
+    from workbench.execution.imported import ImportProblems, import_run
 
     case = load_case(args.case)
     if args.end_time is not None:

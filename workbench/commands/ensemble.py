@@ -50,7 +50,7 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     case = load_case(case_name)
     the_solver = get_solver(solver)
     if members > 1 and the_solver.ensemble_perturbation is None:
-        from workbench.solvers.base import ensemble_solvers
+        from workbench.solvers.registry import ensemble_solvers
 
         raise InputError(None, "--solver", f"solver {solver} defines no ensemble perturbation",
                          ", ".join(ensemble_solvers()) or "none")

@@ -160,8 +160,7 @@ class Solver:
             return {}
         if self.ensemble_perturbation is None:
             raise InputError(None, f"--set {MEMBER}", f"solver {self.name} defines no ensemble perturbation",
-                             "a solver with one: " + ", ".join(ensemble_solvers()) if ensemble_solvers()
-                             else "none")
+                             "a solver that defines one (workbench ensemble --help)")
         return {MEMBER: member, SEED: member if seed is None else seed}
 
     def check_size(self, case: Case, settings: dict[str, Any]) -> None:
@@ -196,12 +195,6 @@ SEED = "ensemble_seed"
 def ensemble_member(settings: dict[str, Any]) -> tuple[int, int | None]:
     """(member index, seed) of a run's settings: (0, None) for the ordinary, unperturbed run."""
     return int(settings.get(MEMBER, 0)), (int(settings[SEED]) if SEED in settings else None)
-
-
-def ensemble_solvers() -> list[str]:
-    from workbench.solvers.registry import solver_names, get_solver
-
-    return [n for n in solver_names() if get_solver(n).ensemble_perturbation is not None]
 
 
 def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:

@@ -7,7 +7,7 @@ validation plan (``plan_order``), in the report (``report_order``), its rank as 
 case without experiment (``reference_rank``) and its colour. Adding a solver is adding a class; no
 list elsewhere names it (Dedalus builds its timestepper registry from the code the same way).
 
-Outside solvers join the same table (:mod:`workbench.outside.sources`): a program described in a
+Outside solvers join the same table (:mod:`workbench.solvers.outside.sources`): a program described in a
 TOML file (the command adapter) and the ``workbench.solvers`` entry points of installed packages
 (plugins). Each row says where it came from (``origin``); a source that cannot be loaded is one line
 of :func:`load_errors`, and a described solver whose Python modules are missing is in
@@ -67,8 +67,8 @@ def _discover() -> tuple[dict[str, SolverEntry], dict[str, str], dict[str, str]]
             failed[info.name] = str(err)
     entries = {}
     for cls in _subclasses(Solver):
-        if not cls.name or not cls.__module__.startswith(_package.__name__ + "."):
-            continue  # abstract helpers, and test doubles defined outside the package
+        if not cls.name or not cls.__module__.startswith(_package.__name__ + ".") or hasattr(cls, "described"):
+            continue  # abstract helpers, test doubles defined outside the package, outside programs (added below)
         if cls.name in entries:
             raise WorkbenchError(f"two solver classes are named {cls.name!r}: {entries[cls.name].cls} and {cls}")
         entries[cls.name] = SolverEntry(cls.name, cls, cls.plan_order, cls.report_order, cls.reference_rank,
@@ -80,7 +80,7 @@ def _discover() -> tuple[dict[str, SolverEntry], dict[str, str], dict[str, str]]
 
 def _add_outside(entries: dict[str, SolverEntry], failed: dict[str, str]) -> dict[str, str]:
     """Add the described solvers and the plugins to ``entries`` (a name already taken is a load error)."""
-    from workbench.outside.sources import described_solvers, plugin_solvers
+    from workbench.solvers.outside.sources import described_solvers, plugin_solvers
 
     described, errors, unavailable = described_solvers()
     plugins, plugin_errors = plugin_solvers()
@@ -103,7 +103,7 @@ def refresh() -> None:
 
 def use_solver_files(paths) -> None:
     """Solver description folders or files named on the command line join the table."""
-    from workbench.outside.sources import add_solver_paths
+    from workbench.solvers.outside.sources import add_solver_paths
 
     add_solver_paths(paths)
     refresh()
@@ -114,7 +114,7 @@ def solver_name_of(text: str) -> str:
     the file joins the table and its solver's name is returned."""
     if not text.endswith(".toml"):
         return text
-    from workbench.outside.description import load_description
+    from workbench.solvers.outside.description import load_description
 
     described = load_description(text)  # a bad file: its one-line error
     use_solver_files([text])
@@ -180,3 +180,8 @@ def colour_of(name: str) -> tuple[str, str]:
     entries = _discover()[0]
     e = entries.get(name)
     return (e.colour, e.line_style) if e else ("tab:purple", "-")
+
+
+def ensemble_solvers() -> list[str]:
+    """The solvers that define an ensemble perturbation (``Solver.ensemble_perturbation``)."""
+    return [name for name in solver_names() if get_solver(name).ensemble_perturbation is not None]

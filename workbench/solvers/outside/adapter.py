@@ -201,8 +201,8 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 
 def solver_class(described: SolverDescription, colour_index: int = 0) -> type[CommandSolver]:
-    """A Solver subclass for one description (its module is this one, not under workbench.solvers, so the
-    registry's scan of the built-in packages never takes it for one of ours)."""
+    """A Solver subclass for one description (it carries ``described``, by which the registry's scan of
+    the built-in packages tells it from ours and leaves it to :mod:`.sources`)."""
     help_text = {k: described.settings_help.get(k, "(no help in the description file)") for k in described.settings}
     attrs = {
         "described": described,

@@ -27,7 +27,7 @@ from workbench.model.case import Case
 from workbench.model.inputs import NAME_RULE, is_name
 from workbench.rundir.directory import RunDirectory, RunRecord, default_runs_root, git_commit, is_complete
 
-from .contract import check_probes, check_surfaces, OutputProblem
+from workbench.solvers.outside.contract import OutputProblem, check_probes, check_surfaces
 
 IMPORTED_FOLDER = "imported"
 
@@ -100,7 +100,7 @@ def import_run(case: Case, solver: str, probes_file: Path, surfaces: Path | None
             shutil.copy2(f, run_dir.snapshot_dir / f.name)
             copied.append({"file": f.name, "sha256": sha256_of(f)})
         now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        from workbench.execution.runner import _case_meta
+        from .runner import _case_meta
 
         meta: dict[str, Any] = {
             "status": "complete", "case": _case_meta(case), "solver": solver, "variant": "imported",

@@ -1,7 +1,7 @@
 """Where outside solvers come from, for :mod:`workbench.solvers.registry`.
 
 - **Description files** (the command adapter): the ones shipped in the package
-  (``workbench/outside/descriptions/*.toml``: PySPH), every ``*.toml`` of the folders (or the files)
+  (``workbench/solvers/outside/descriptions/*.toml``: PySPH), every ``*.toml`` of the folders (or the files)
   named by ``WORKBENCH_SOLVER_DIRS`` (separated by ':'), by ``workbench --solver-dir DIR`` and by
   ``workbench run CASE --solver path/to/solver.toml``. The command line's folders and files are also
   put into ``WORKBENCH_SOLVER_DIRS`` of this process, so that worker processes it starts (Dask) see them.
