@@ -106,9 +106,11 @@ def validate_cli(cwd: Path, out: Path, cases: list[Path], *extra, wait: bool = T
     args = [sys.executable, "-m", "workbench", "validate", "--cases", *map(str, cases), "--solvers", *SOLVERS,
             "--profile", "quick", "--no-verification", "--runs", str(runs or out / "runs"),
             "--report", str(out / "report"), *map(str, extra)]
+    # its records (run costs, history) in its own folder, also from a module-scoped fixture
+    env = {**os.environ, "WORKBENCH_RECORDS": str(cwd / "reports")}
     if wait:
-        return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600)
-    proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=600, env=env)
+    proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     STARTED.append(proc)
     return proc
 
