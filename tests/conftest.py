@@ -58,3 +58,71 @@ def _records_in_the_test_folder(tmp_path, monkeypatch):
     baselines: workbench.files.records_dir) in the test's own folder, never in the checkout's
     reports/ (the package finds those from any working directory)."""
     monkeypatch.setenv("WORKBENCH_RECORDS", str(tmp_path / "reports"))
+
+
+#: a small tank at rest with one wall probe and an experiment source folder beside it: the case of
+#: the planted known-answer comparisons (tests/test_compare.py, tests/test_register.py)
+PLANTED_TANK = '''
+name = "{name}"
+description = "a tank with a planted known-answer experiment"
+gravity = 9.81
+[tank]
+length = 0.8
+height = 0.4
+[fluid]
+density = 1000.0
+kinematic_viscosity = 1.0e-6
+[water]
+depth = 0.1
+[motion]
+type = "none"
+[[probes]]
+name = "P1"
+x = 0.0
+y = 0.2
+[run]
+end_time = 5.0
+probe_interval = 0.001
+[experiment]
+source = "{source}"
+'''
+
+
+@pytest.fixture
+def planted_case_file(tmp_path):
+    """``make(name, source)``: writes the planted tank's case file into the test's folder (its
+    experiment source folder ``source`` beside it) and returns its path."""
+
+    def make(name: str = "planted", source: str = "planted_source") -> Path:
+        path = tmp_path / f"{name}.toml"
+        path.write_text(PLANTED_TANK.format(name=name, source=source))
+        return path
+
+    return make
+
+
+@pytest.fixture
+def series_solver():
+    """``make(name, pressure)``: a Solver class named ``name`` whose run is the series ``pressure(times)``
+    (n_times or n_times x n_probes) at the case's sample times: a solver with a known answer."""
+    import numpy as np
+
+    from workbench.solvers.base import Solver, SolverResult
+
+    def make(name: str, pressure):
+        class Series(Solver):
+            settings_help = {"resolution": "unused"}
+
+            def default_settings(self, case, profile="default"):
+                return {"resolution": 0.01}
+
+            def run(self, case, settings, run_dir, progress):
+                times = run_dir.sampler.times
+                p = np.asarray(pressure(times), dtype=float)
+                run_dir.sampler.push_series(times, p.reshape(len(times), -1))
+                return SolverResult(steps=len(times), counts={"cells": 1})
+
+        Series.name = name
+        return Series
+
+    return make

@@ -181,31 +181,6 @@ def planted_pressure(t, scale=1.0, shift=0.0):
     return out
 
 
-PLANTED_CASE = '''
-name = "planted"
-description = "a tank with a planted known-answer experiment"
-gravity = 9.81
-[tank]
-length = 0.8
-height = 0.4
-[fluid]
-density = 1000.0
-kinematic_viscosity = 1.0e-6
-[water]
-depth = 0.1
-[motion]
-type = "none"
-[[probes]]
-name = "P1"
-x = 0.0
-y = 0.2
-[run]
-end_time = 5.0
-probe_interval = 0.001
-[experiment]
-source = "planted_source"
-'''
-
 PLANTED_SOURCE = '''
 title = "planted known answer"
 citation = "the test itself"
@@ -221,7 +196,8 @@ probe = "P1"
 '''
 
 
-def test_a_planted_experiment_gives_exact_impulse_rise_time_sprague_geers_and_timing(tmp_path, monkeypatch):
+def test_a_planted_experiment_gives_exact_impulse_rise_time_sprague_geers_and_timing(tmp_path, monkeypatch,
+                                                                                      planted_case_file):
     from workbench.signals.impact_measures import sprague_geers
 
     (tmp_path / "planted_source").mkdir()
@@ -229,8 +205,7 @@ def test_a_planted_experiment_gives_exact_impulse_rise_time_sprague_geers_and_ti
     np.savetxt(tmp_path / "planted_source" / "p1.csv", np.column_stack([t, planted_pressure(t)]),
                delimiter=",", header="t,P1", comments="", fmt="%.9g")
     (tmp_path / "planted_source" / "source.toml").write_text(PLANTED_SOURCE)
-    (tmp_path / "planted.toml").write_text(PLANTED_CASE)
-    case = load_case(tmp_path / "planted.toml")
+    case = load_case(planted_case_file("planted", "planted_source"))
     scale, shift = 1.3, 0.006  # the solver: every pulse 30 % higher and 6 ms late
 
     class Planted(Solver):

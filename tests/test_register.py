@@ -195,31 +195,7 @@ def test_two_samples_known_ratio_and_separation():
 # quantiles of it, through the whole comparison (case, source, runner, compare)
 # ------------------------------------------------------------------------------------------------
 
-IMPACT_TIMES = (1.0, 2.5, 4.0)
-PLANTED_CASE = '''
-name = "planted_register"
-description = "a tank with a planted register"
-gravity = 9.81
-[tank]
-length = 0.8
-height = 0.4
-[fluid]
-density = 1000.0
-kinematic_viscosity = 1.0e-6
-[water]
-depth = 0.1
-[motion]
-type = "none"
-[[probes]]
-name = "P1"
-x = 0.0
-y = 0.2
-[run]
-end_time = 5.0
-probe_interval = 0.001
-[experiment]
-source = "src"
-'''
+IMPACT_TIMES = (1.0, 2.5, 4.0)  # of the planted tank's register (tests/conftest.py, PLANTED_TANK)
 
 
 def _pulses(t, heights, width=0.02):
@@ -249,7 +225,7 @@ def _planted_solver(heights, spike_offset: float):
     return Planted
 
 
-def test_planted_register_gives_back_the_quantiles_the_solver_was_given(tmp_path, monkeypatch):
+def test_planted_register_gives_back_the_quantiles_the_solver_was_given(tmp_path, monkeypatch, planted_case_file):
     rng = np.random.default_rng(2014)
     n = 400
     # impact k of the register: a lognormal of its own median
@@ -261,8 +237,7 @@ def test_planted_register_gives_back_the_quantiles_the_solver_was_given(tmp_path
     heights = 0.5 * (ordered[k - 1, [0, 1, 2]] + ordered[k, [0, 1, 2]])
     t = np.round(np.arange(0.0, 5.0 + 1e-9, 0.001), 9)
     _write_source(tmp_path / "src", (register / 1000.0).tolist(), (t, _pulses(t, medians)))
-    (tmp_path / "case.toml").write_text(PLANTED_CASE)
-    case = load_case(tmp_path / "case.toml")
+    case = load_case(planted_case_file("planted_register", "src"))
     monkeypatch.setattr(runner, "get_solver", lambda name: _planted_solver(heights, 0.0004)())
     runner.run_case(case, "mps", runs_root=tmp_path / "runs", show_progress=False)
     pc = compare_case(case, runs_root=tmp_path / "runs").probes[0]
@@ -308,29 +283,20 @@ def own_register_percentiles(run_dir: Path, register_file: Path, impact_times, p
     return out
 
 
-def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_path, monkeypatch):
+def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_path, monkeypatch, series_solver):
     from workbench.report import build_report
 
     case = load_case("spheric10")
     stored = load_experiment(SPHERIC).peaks_for("sensor1")
     heights = [2800.0, 5200.0, 9000.0, 4000.0]
 
-    class Impacts(Solver):
-        settings_help = {"resolution": "unused"}
+    def impacts(times):
+        p = np.zeros_like(times)
+        for ti, h in zip(stored["t"], heights):
+            p = np.maximum(p, h * np.clip(1.0 - np.abs(times - ti) / 0.03, 0.0, None))
+        return p
 
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
-
-        def run(self, case, settings, run_dir, progress):
-            times = run_dir.sampler.times
-            p = np.zeros_like(times)
-            for ti, h in zip(stored["t"], heights):
-                p = np.maximum(p, h * np.clip(1.0 - np.abs(times - ti) / 0.03, 0.0, None))
-            run_dir.sampler.push_series(times, p[:, None])
-            return SolverResult(steps=len(times), counts={"cells": 1})
-
-    Impacts.name = "levelset"
-    monkeypatch.setattr(runner, "get_solver", lambda name: Impacts())
+    monkeypatch.setattr(runner, "get_solver", lambda name: series_solver("levelset", impacts)())
     out = runner.run_case(case, "levelset", runs_root=tmp_path / "runs", show_progress=False)
     res = build_report([case], tmp_path / "report", runs_root=tmp_path / "runs", record=False, interactive=False,
                        history_dir=tmp_path / "history", baseline_dir=tmp_path / "baselines")

@@ -75,3 +75,14 @@ def records_dir() -> Path:
     if (checkout / "pyproject.toml").is_file() and (checkout / "reports").is_dir():
         return checkout / "reports"
     return Path("reports")
+
+
+def sha256_of(file: Path) -> str:
+    """The file's SHA-256, read in 1 MiB blocks (a large raw record is never held whole)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(file, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

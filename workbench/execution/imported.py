@@ -22,7 +22,7 @@ from typing import Any
 
 from workbench import __version__
 from workbench.errors import InputError, WorkbenchError
-from workbench.files import canonical_json
+from workbench.files import canonical_json, sha256_of
 from workbench.model.case import Case
 from workbench.model.inputs import NAME_RULE, is_name
 from workbench.rundir.directory import RunDirectory, RunRecord, default_runs_root, git_commit, is_complete
@@ -38,14 +38,6 @@ class ImportProblems(WorkbenchError):
     def __init__(self, problems: list[str]):
         self.problems = problems
         super().__init__("\n".join(problems))
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def import_run(case: Case, solver: str, probes_file: Path, surfaces: Path | None = None, note: str = "",

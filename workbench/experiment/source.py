@@ -19,7 +19,6 @@ gauge pressure in Pa). The format is described for users in docs/experiment.md.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,8 @@ import pandas as pd
 from workbench.errors import InputError
 from workbench.model.inputs import (MAX_TABLE_COLUMNS, NAME_PATTERN, NAME_RULE, TomlTable, file_kind, is_name,
                                     read_numeric_csv, read_toml, resolve_inside, shown, type_name)
+
+from workbench.files import sha256_of
 
 from .register import REGISTER_KEYS, ImpactRegister, load_register
 from .register import summary_lines as register_summary_lines
@@ -264,15 +265,6 @@ def _units(table: TomlTable, default: dict) -> dict:
             out[q] = u
     units.finish()
     return out
-
-
-def sha256_of(file: Path) -> str:
-    """The file's SHA-256, read in 1 MiB blocks (a large raw record is never held whole)."""
-    h = hashlib.sha256()
-    with open(file, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _count_rows(file: Path) -> int:

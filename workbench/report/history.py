@@ -214,15 +214,8 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
     """Regressions of the verification checks against the baseline of the profile: a check that
     passed there and fails now, and a check that failed there and is now worse by more than
     :func:`verification_tolerance` (every value is an error, larger is worse)."""
-    path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
-    if not path.is_file():
-        return []
-    now = {(r["solver"], r["check"]): r for r in rows}
     out = []
-    for b in json.loads(path.read_text()).get("rows", []):
-        cur = now.get((b["solver"], b["check"]))
-        if cur is None:
-            continue
+    for b, cur in _against_baseline(rows, profile, baseline_dir):
         value = "not measured" if cur.get("value") is None else f"{cur['value']:.4g}"
         if b.get("passed") and cur.get("passed") is False:
             out.append(f"verification {b['check']} / {b['solver']}: passed at the baseline "
@@ -240,20 +233,25 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
 def verification_drift(rows: list[dict[str, Any]], profile: str, baseline_dir: Path = BASELINE_DIR) -> list[str]:
     """Passing checks whose value moved against the baseline (tracked, not a regression): one line each
     where the value is worse by more than half its bound's room, so a slow drift shows before it fails."""
-    path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
-    if not path.is_file():
-        return []
-    now = {(r["solver"], r["check"]): r for r in rows}
     out = []
-    for b in json.loads(path.read_text()).get("rows", []):
-        cur = now.get((b["solver"], b["check"]))
-        if (cur is None or not b.get("passed") or not cur.get("passed") or not _number(b.get("value"))
+    for b, cur in _against_baseline(rows, profile, baseline_dir):
+        if (not b.get("passed") or not cur.get("passed") or not _number(b.get("value"))
                 or not _number(cur.get("value")) or not _number(b.get("bound"))):
             continue
         if cur["value"] - b["value"] > 0.5 * (b["bound"] - b["value"]):
             out.append(f"verification {b['check']} / {b['solver']}: still passes, but {cur['value']:.4g} against "
                        f"{b['value']:.4g} at the baseline (bound {b['bound']:g})")
     return out
+
+
+def _against_baseline(rows: list[dict[str, Any]], profile: str, baseline_dir: Path):
+    """(baseline row, current row) of every check in both the profile's verification baseline and ``rows``."""
+    path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
+    if not path.is_file():
+        return []
+    now = {(r["solver"], r["check"]): r for r in rows}
+    return [(b, now[(b["solver"], b["check"])]) for b in json.loads(path.read_text()).get("rows", [])
+            if (b["solver"], b["check"]) in now]
 
 
 def _number(v) -> bool:
