@@ -260,33 +260,62 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
 def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[str], solvers: list[str], profile: str,
             runs_root: Path | None, report_dir: Path, update_baseline: bool, interrupted: bool, wall: float,
             history_dir: Path | None, baseline_dir: Path | None, problems: list[str] | None = None) -> int:
-    from workbench.report import build_report
-    from workbench.report.history import check_verification_baseline, write_verification_baseline
+    """The steps after the runs, each its own function, then the exit status."""
     from workbench.report.history import BASELINE_DIR
     from workbench.verification import verification_rows
 
     baseline_dir = Path(baseline_dir or BASELINE_DIR)
+    problems = problems or []
     failures = [r for r in results if r.status == "failed"]
+    rows = verification_rows(results)
+    _record(results, rows, profile, history_dir)
+    _write_run_lists(results, rows, profile, report_dir, interrupted, wall)
+    res = _report(case_names, rows, failures, problems, profile, runs_root, report_dir, update_baseline,
+                  history_dir, baseline_dir)
+    _print_summary(results, tasks, rows, failures, problems, res, wall)
+    return exit_status(interrupted, failures, problems, res.regressions)
+
+
+def _record(results: list[TaskResult], rows: list[dict], profile: str, history_dir: Path | None) -> None:
+    """The wall time of every new run (for the next plan's expected time) and every verification value."""
+    from workbench.report.history import HISTORY_DIR, record_verification_history
+
     fresh = [RunRecord(r.run_dir) for r in results if r.status == "complete" and r.run_dir is not None]
     record_costs(fresh, (Path(history_dir) / COSTS_FILE.name) if history_dir else COSTS_FILE)
-    rows = verification_rows(results)
+    if rows:
+        record_verification_history(rows, profile, Path(history_dir) if history_dir else HISTORY_DIR)
+
+
+def _write_run_lists(results: list[TaskResult], rows: list[dict], profile: str, report_dir: Path,
+                     interrupted: bool, wall: float) -> None:
+    """verification.json and validation_runs.json beside the report."""
     report_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(report_dir / "verification.json", {"profile": profile, "rows": rows})
     atomic_write_json(report_dir / "validation_runs.json",
                       {"profile": profile, "interrupted": interrupted, "wall_time_s": round(wall, 1),
                        "runs": [r.row() for r in results]})
-    ver_regressions = check_verification_baseline(rows, profile, baseline_dir)
-    if rows:
-        from workbench.report.history import HISTORY_DIR, record_verification_history
 
-        record_verification_history(rows, profile, Path(history_dir) if history_dir else HISTORY_DIR)
+
+def _report(case_names: list[str], rows: list[dict], failures: list[TaskResult], problems: list[str], profile: str,
+            runs_root: Path | None, report_dir: Path, update_baseline: bool, history_dir: Path | None,
+            baseline_dir: Path):
+    """The report, with the verification regressions against the baseline (and the new baseline when asked)."""
+    from workbench.report import build_report
+    from workbench.report.history import check_verification_baseline, write_verification_baseline
+
     failed_rows = [r.row() for r in failures] + [{"case": "-", "solver": line.split(":", 1)[0].rsplit("/", 1)[-1],
-                                                  "purpose": "convergence", "reason": line} for line in problems or []]
+                                                  "purpose": "convergence", "reason": line} for line in problems]
     res = build_report([load_case(n) for n in case_names], report_dir, runs_root=runs_root, profile=profile,
-                       verification=rows, extra_regressions=ver_regressions, failed_runs=failed_rows,
-                       update_baseline=update_baseline, history_dir=history_dir, baseline_dir=baseline_dir)
+                       verification=rows, extra_regressions=check_verification_baseline(rows, profile, baseline_dir),
+                       failed_runs=failed_rows, update_baseline=update_baseline, history_dir=history_dir,
+                       baseline_dir=baseline_dir)
     if update_baseline:
         write_verification_baseline(rows, profile, baseline_dir)
+    return res
+
+
+def _print_summary(results: list[TaskResult], tasks: list[RunTask], rows: list[dict], failures: list[TaskResult],
+                   problems: list[str], res, wall: float) -> None:
     passed = sum(1 for r in rows if r["passed"])
     applicable = sum(1 for r in rows if r["passed"] is not None)
     print(f"validate: {len(results)} of {len(tasks)} runs in {format_seconds(wall)}: "
@@ -295,11 +324,15 @@ def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[st
           f"verification {passed} of {applicable} checks passed")
     for r in failures:
         print(f"validate: failed: {r.task.label} ({r.task.purpose}): {r.reason}", file=sys.stderr)
-    for line in problems or []:
+    for line in problems:
         print(f"validate: failed: {line}", file=sys.stderr)
     for r in res.regressions:
         print(f"validate: regression: {r}", file=sys.stderr)
     print(f"validate: report {res.html} and {res.pdf}")
+
+
+def exit_status(interrupted: bool, failures: list, problems: list[str], regressions: list[str]) -> int:
+    """130 when interrupted, 1 when a run or a study failed or something regressed, else 0."""
     if interrupted:
         return 130
-    return 1 if failures or problems or res.regressions else 0
+    return 1 if failures or problems or regressions else 0
