@@ -267,7 +267,7 @@ def test_a_table_outside_the_case_folder_is_refused_without_reading_it(tmp_path,
 
 
 def test_a_data_dir_named_explicitly_lets_the_table_in(tmp_path, monkeypatch):
-    from workbench.model.inputs import set_data_dirs
+    from workbench.model.paths import set_data_dirs
 
     monkeypatch.setenv("WORKBENCH_DATA_DIRS", "")  # restored after the test: set_data_dirs extends it
     (tmp_path / "shared").mkdir()

@@ -495,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        from workbench.model.inputs import set_data_dirs
+        from workbench.model.paths import set_data_dirs
 
         set_data_dirs(args.data_dir)
         if args.solver_dir:

@@ -24,7 +24,7 @@ from workbench import __version__
 from workbench.errors import InputError, WorkbenchError
 from workbench.files import canonical_json, sha256_of
 from workbench.model.case import Case
-from workbench.model.inputs import NAME_RULE, is_name
+from workbench.model.toml_tables import NAME_RULE, is_name
 from workbench.rundir.directory import RunDirectory, RunRecord, default_runs_root, git_commit, is_complete
 
 from workbench.solvers.outside.contract import OutputProblem, check_probes, check_surfaces

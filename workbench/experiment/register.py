@@ -30,7 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.model.inputs import TomlTable, file_kind, is_name, read_numeric_csv, resolve_inside, shown
+from workbench.model.toml_tables import TomlTable, is_name, shown
+from workbench.model.paths import file_kind, resolve_inside
+from workbench.model.tables import read_numeric_csv
 
 #: the keys of a register entry
 REGISTER_KEYS = ("name", "file", "kind", "probe", "impacts", "units", "p_offset", "delimiter", "header_line",

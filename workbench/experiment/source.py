@@ -27,8 +27,9 @@ import numpy as np
 import pandas as pd
 
 from workbench.errors import InputError
-from workbench.model.inputs import (MAX_TABLE_COLUMNS, NAME_PATTERN, NAME_RULE, TomlTable, file_kind, is_name,
-                                    read_numeric_csv, read_toml, resolve_inside, shown, type_name)
+from workbench.model.toml_tables import NAME_PATTERN, NAME_RULE, TomlTable, is_name, read_toml, shown, type_name
+from workbench.model.paths import file_kind, resolve_inside
+from workbench.model.tables import MAX_TABLE_COLUMNS, read_numeric_csv
 
 from workbench.files import sha256_of
 
@@ -56,7 +57,7 @@ _DETECTOR_KEYS = ("n_max", "threshold", "baseline", "n_sigma", "n_spread", "min_
 _PEAK_KEYS = ("file", "curve", "how") + _DETECTOR_KEYS
 _FILE_KEYS = ("name", "what", "rows", "bytes", "sha256", "note")
 PEAK_FILE_COLUMNS = ("probe", "impact", "t", "p")
-#: the one name rule of the workbench (workbench.model.inputs); the digitiser checks its names with it
+#: the one name rule of the workbench (workbench.model.toml_tables); the digitiser checks its names with it
 _NAME_RE = NAME_PATTERN
 #: limits of a source folder (what a source needs; the CSV row limit is inputs.MAX_TABLE_ROWS)
 MAX_CURVES = 100

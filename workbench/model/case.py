@@ -1,6 +1,6 @@
 """The Case model: one TOML file describes one physical sloshing case for every solver.
 
-A case file is checked strictly (through :mod:`workbench.model.inputs`, the checker experiment
+A case file is checked strictly (through :mod:`workbench.model.toml_tables`, the checker experiment
 sources use too): an unknown key, a missing key, a wrong type, a non-physical value, a count beyond
 the limits below (probe samples, snapshots, table rows) or a table path that leaves the case file's
 folder is refused with an :class:`~workbench.errors.InputError` that names the file, the key and what
@@ -22,8 +22,10 @@ from typing import Any
 import numpy as np
 
 from workbench.errors import InputError
-from workbench.model.inputs import (NAME_RULE, TomlTable, ceil_significant, file_kind, floor_significant, is_name,
-                                    read_numeric_csv, read_toml, resolve_inside, shown)
+from workbench.model.toml_tables import (NAME_RULE, TomlTable, ceil_significant, floor_significant, is_name,
+                                         read_toml, shown)
+from workbench.model.paths import file_kind, resolve_inside
+from workbench.model.tables import read_numeric_csv
 
 BUILTIN_DIR = Path(__file__).resolve().parent.parent / "cases"
 WALLS = ("left", "right", "bottom", "top")

@@ -34,7 +34,7 @@ from typing import Any
 
 from workbench.model.case import Case
 from workbench.errors import InputError
-from workbench.model.inputs import ceil_significant, shown
+from workbench.model.toml_tables import ceil_significant, shown
 
 PROFILES = ("default", "quick")
 

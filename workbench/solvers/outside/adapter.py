@@ -35,7 +35,7 @@ from typing import Any
 
 from workbench.errors import InputError, SolverFailure
 from workbench.model.case import Case
-from workbench.model.inputs import shown
+from workbench.model.toml_tables import shown
 from workbench.solvers.base import Solver, SolverResult, saturating_count
 
 from .contract import CENTRE_OF_MASS_FILE, INPUT_FILE, PROBES_FILE, SNAPSHOT_FOLDER, OutputProblem, check_surfaces, \

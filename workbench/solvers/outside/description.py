@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.model.inputs import NAME_RULE, TomlTable, is_name, read_toml, shown
+from workbench.model.toml_tables import NAME_RULE, TomlTable, is_name, read_toml, shown
 
 PLACEHOLDERS = ("input", "output", "solver_dir", "python")
 TOP_KEYS = ("name", "version", "description", "command", "time_limit_s", "motion_sample_rate_hz", "element_name",
