@@ -126,3 +126,23 @@ def series_solver():
         return Series
 
     return make
+
+
+@pytest.fixture(scope="session")
+def short_case():
+    """``make(folder, name, end_time, source="case1")``: a built-in case shortened to ``end_time`` (its
+    snapshot at the end), renamed and written as ``folder/<name>.toml``; returns the path. Session
+    scoped, so that module fixtures may use it too."""
+    root = Path(__file__).resolve().parents[1] / "workbench" / "cases"
+
+    def make(folder: Path, name: str, end_time: float, source: str = "case1") -> Path:
+        text = (root / f"{source}.toml").read_text()
+        text = (text.replace(f'name = "{source}"', f'name = "{name}"')
+                .replace("end_time = 10.0", f"end_time = {end_time}")
+                .replace("snapshot_times = [4.0, 4.5, 5.0, 5.5, 6.0]", f"snapshot_times = [{end_time}]"))
+        assert f'name = "{name}"' in text and f"end_time = {end_time}" in text
+        path = Path(folder) / f"{name}.toml"
+        path.write_text(text)
+        return path
+
+    return make

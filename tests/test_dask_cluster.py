@@ -19,7 +19,6 @@ from workbench.execution.plan import RunTask
 from workbench.model.case import load_case
 from workbench.rundir.directory import find_runs
 
-from test_lock import short_case
 
 SOLVERS = ["linear", "levelset"]
 
@@ -91,7 +90,7 @@ def cluster(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def small_plan(tmp_path_factory):
+def small_plan(tmp_path_factory, short_case):
     """Two small case files and the serial plan's runs and report (the reference)."""
     folder = tmp_path_factory.mktemp("plan")
     cases = [short_case(folder, "small1", 0.5, "case1"), short_case(folder, "small2", 0.5, "case2")]
@@ -174,7 +173,7 @@ def test_jobs_2_gives_the_serial_report(small_plan):
     assert run_files(folder / "jobs2" / "runs") == run_files(folder / "serial" / "runs")
 
 
-def test_a_worker_that_cannot_see_the_run_root_fails_its_task_naming_the_path(cluster, tmp_path):
+def test_a_worker_that_cannot_see_the_run_root_fails_its_task_naming_the_path(cluster, tmp_path, short_case):
     from distributed import Client
 
     task = RunTask(load_case(short_case(tmp_path, "unseen", 0.1)), "linear", {}, "quick")
@@ -189,7 +188,7 @@ def test_a_worker_that_cannot_see_the_run_root_fails_its_task_naming_the_path(cl
     assert not missing.exists()
 
 
-def test_two_clients_on_one_run_root_compute_each_run_once(cluster, tmp_path):
+def test_two_clients_on_one_run_root_compute_each_run_once(cluster, tmp_path, short_case):
     cases = [short_case(tmp_path, "both1", 1.0, "case1"), short_case(tmp_path, "both2", 1.0, "case2")]
     shared = tmp_path / "shared-runs"
     clients = [validate_cli(tmp_path / name, tmp_path / name, cases, "--scheduler", cluster.address, wait=False,
@@ -205,7 +204,7 @@ def test_two_clients_on_one_run_root_compute_each_run_once(cluster, tmp_path):
     assert len(find_runs(shared)) == 4 and not list(shared.glob("*/.*.partial"))
 
 
-def test_a_worker_killed_mid_run_the_plan_still_completes(cluster, tmp_path):
+def test_a_worker_killed_mid_run_the_plan_still_completes(cluster, tmp_path, short_case):
     cases = [short_case(tmp_path, "victim", 3.0, "case1")]
     client = validate_cli(tmp_path, tmp_path / "out", cases, "--scheduler", cluster.address, wait=False)
     root = tmp_path / "out" / "runs"
@@ -239,7 +238,7 @@ def test_a_worker_killed_mid_run_the_plan_still_completes(cluster, tmp_path):
     cluster.wait_for_workers(2)
 
 
-def test_the_client_shows_what_runs_where_and_an_eta_shared_among_the_workers(tmp_path):
+def test_the_client_shows_what_runs_where_and_an_eta_shared_among_the_workers(tmp_path, short_case):
     """No processes: the progress a client draws from its workers' events."""
     import io
 

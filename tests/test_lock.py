@@ -32,16 +32,6 @@ HOLDER = textwrap.dedent("""
 """)
 
 
-def short_case(tmp_path: Path, name: str, end_time: float, source: str = "case1") -> Path:
-    path = tmp_path / f"{name}.toml"
-    text = (ROOT / "workbench" / "cases" / f"{source}.toml").read_text()
-    text = (text.replace(f'name = "{source}"', f'name = "{name}"').replace("end_time = 10.0", f"end_time = {end_time}")
-            .replace("snapshot_times = [4.0, 4.5, 5.0, 5.5, 6.0]", f"snapshot_times = [{end_time}]"))
-    assert f'name = "{name}"' in text and f"end_time = {end_time}" in text
-    path.write_text(text)
-    return path
-
-
 def _holder(lock: Path, seconds: float) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(lock), str(seconds)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "held"
@@ -159,7 +149,7 @@ def _staging_meta(root: Path, timeout: float = 120.0) -> dict:
     raise AssertionError(f"no run started under {root}")
 
 
-def test_a_run_killed_midway_is_taken_over_and_its_staging_folder_discarded(tmp_path):
+def test_a_run_killed_midway_is_taken_over_and_its_staging_folder_discarded(tmp_path, short_case):
     case_file = short_case(tmp_path, "killed", 3.0)
     root = tmp_path / "runs"
     proc = _wb("run", case_file, "--solver", "levelset", "--profile", "quick", "--runs", root, "--quiet", cwd=tmp_path)
@@ -177,7 +167,7 @@ def test_a_run_killed_midway_is_taken_over_and_its_staging_folder_discarded(tmp_
     assert [r.path for r in find_runs(root)] == [outcome.path]
 
 
-def test_two_runs_of_one_key_at_once_compute_it_once(tmp_path):
+def test_two_runs_of_one_key_at_once_compute_it_once(tmp_path, short_case):
     case_file = short_case(tmp_path, "twice", 2.0)
     root = tmp_path / "runs"
     procs = [_wb("run", case_file, "--solver", "levelset", "--profile", "quick", "--runs", root, cwd=tmp_path)

@@ -22,20 +22,12 @@ from workbench.model.theory import natural_periods
 from workbench.report.history import (check_verification_baseline, compare_with_baseline, write_baseline,
                                       write_verification_baseline)
 from workbench.rundir.directory import RunRecord
-from workbench.solvers.base import Solver, SolverResult
+from workbench.solvers.base import Solver
 from workbench.solvers.registry import get_solver
 from workbench.verification import CHECKS, verification_rows, verification_tasks
 from workbench.verification.published import martin_moyce_times
 
 ROOT = Path(__file__).parents[1]
-
-
-def _short_case(tmp_path: Path, end_time: float = 0.5) -> Path:
-    case = tmp_path / "short.toml"
-    case.write_text((ROOT / "workbench" / "cases" / "case1.toml").read_text()
-                    .replace('name = "case1"', 'name = "short"').replace("end_time = 10.0", f"end_time = {end_time}")
-                    .replace("snapshot_times = [4.0, 4.5, 5.0, 5.5, 6.0]", f"snapshot_times = [{end_time}]"))
-    return case
 
 
 def test_dam_break_case_snapshots_are_the_measured_instants_less_the_release_delay():
@@ -93,20 +85,20 @@ class FailingSolver(Solver):
         raise SolverFailure("pressure equation diverged", time=0.0, step=1)
 
 
-def test_a_failed_run_is_a_row_and_the_plan_goes_on(tmp_path, monkeypatch):
+def test_a_failed_run_is_a_row_and_the_plan_goes_on(tmp_path, monkeypatch, short_case):
     def solver_for(name):
         return FailingSolver() if name == "failing" else get_solver(name)
 
     monkeypatch.setattr(runner, "get_solver", solver_for)
-    case = load_case(_short_case(tmp_path, 0.1))
+    case = load_case(short_case(tmp_path, "short", 0.1))
     results = [run_task(RunTask(case, s, {}, "quick"), tmp_path / "runs", show_progress=False)
                for s in ("failing", "linear")]
     assert [r.status for r in results] == ["failed", "complete"]
     assert "pressure equation diverged" in results[0].reason and results[0].run_dir.is_dir()
 
 
-def test_costs_are_recorded_and_give_the_expected_wall_time(tmp_path):
-    case = load_case(_short_case(tmp_path, 0.2))
+def test_costs_are_recorded_and_give_the_expected_wall_time(tmp_path, short_case):
+    case = load_case(short_case(tmp_path, "short", 0.2))
     rec = runner.run_case(case, "linear", runs_root=tmp_path / "runs", show_progress=False).record
     costs_file = tmp_path / "costs.csv"
     record_costs([rec], costs_file)
@@ -189,10 +181,10 @@ def test_a_failing_check_that_gets_worse_beyond_its_tolerance_is_a_regression(tm
     assert verification_drift(base, "quick", tmp_path) == []
 
 
-def test_validate_exits_one_when_a_failing_check_worsened_beyond_its_tolerance(tmp_path, monkeypatch):
+def test_validate_exits_one_when_a_failing_check_worsened_beyond_its_tolerance(tmp_path, monkeypatch, short_case):
     import workbench.verification as verification
 
-    case = _short_case(tmp_path, 0.1)
+    case = short_case(tmp_path, "short", 0.1)
     rows = [{"solver": "linear", "check": "hydrostatic", "value": 40.0, "bound": 2.0, "passed": False, "unit": "%",
              "title": "hydrostatic", "quantity": "q", "bound_text": "2 %", "reason": "r", "note": "",
              "spacing_m": 0.01, "run_dir": None}]
@@ -212,8 +204,8 @@ def _wb(*args, cwd):
                           cwd=cwd)
 
 
-def test_validate_prints_its_plan_and_ends_with_a_report(tmp_path):
-    case = _short_case(tmp_path)
+def test_validate_prints_its_plan_and_ends_with_a_report(tmp_path, short_case):
+    case = short_case(tmp_path, "short", 0.5)
     r = _wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
             tmp_path / "rep", "--dry-run", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -236,13 +228,13 @@ def test_validate_prints_its_plan_and_ends_with_a_report(tmp_path):
     assert "complete run exists: reused" in r.stderr
 
 
-def test_validate_exits_one_on_a_failed_run_and_still_writes_the_report(tmp_path, monkeypatch):
+def test_validate_exits_one_on_a_failed_run_and_still_writes_the_report(tmp_path, monkeypatch, short_case):
     def solver_for(name):
         return FailingSolver() if name == "linear" else get_solver(name)
 
     monkeypatch.setattr(runner, "get_solver", solver_for)
     monkeypatch.chdir(tmp_path)
-    case = _short_case(tmp_path, 0.1)
+    case = short_case(tmp_path, "short", 0.1)
     code = validate_mod.validate(cases=[str(case)], solvers=["linear"], runs_root=tmp_path / "runs",
                                  report_dir=tmp_path / "rep", verification=False)
     assert code == 1
