@@ -408,10 +408,44 @@ def test_every_case_file_loads_or_is_refused_in_one_line(world, warm, case_file)
     else:
         assert isinstance(out, Case)
         doc = tomllib.loads(text)
+        assert_case_says_what_the_file_said(out, doc)
         for path in (doc["motion"].get("table"), (doc.get("experiment") or {}).get("source")):
             assert not _resolves_outside(path, folder), f"read {path!r} outside the case folder"
     assert seconds < MAX_SECONDS, f"{seconds:.2f} s: {str(out)[:200]}"
     assert peak < MAX_PEAK_BYTES, f"{peak / 2**20:.0f} MiB: {str(out)[:200]}"
+
+
+def _same(got, written) -> bool:
+    """A loaded value equals the written one (an integer written for a float counts as that float)."""
+    if isinstance(written, bool) or isinstance(got, bool):
+        return got == written
+    if isinstance(written, (int, float)) and isinstance(got, (int, float)):
+        return float(got) == float(written)
+    return got == written
+
+
+def assert_case_says_what_the_file_said(case: Case, doc: dict) -> None:
+    """Every value the generated file gave for these keys is the loaded case's: a loader that silently
+    ignored or altered an override would pass the type check but fails here."""
+    scalar = [(("name",), case.name), (("gravity",), case.gravity), (("tank", "length"), case.tank.length),
+              (("tank", "height"), case.tank.height), (("fluid", "density"), case.fluid.density),
+              (("fluid", "kinematic_viscosity"), case.fluid.kinematic_viscosity),
+              (("water", "depth"), case.water.depth), (("motion", "type"), case.motion.type),
+              (("motion", "period"), case.motion.period), (("run", "end_time"), case.run.end_time),
+              (("run", "probe_interval"), case.run.probe_interval)]
+    for keys, got in scalar:
+        node = doc
+        for k in keys:
+            node = node.get(k) if isinstance(node, dict) else None
+        if node is not None:
+            assert _same(got, node), f"{'.'.join(keys)}: the file said {node!r}, the case holds {got!r}"
+    amplitude = (doc.get("motion") or {}).get("amplitude")
+    if amplitude is not None and case.motion.type in ("sway", "roll"):
+        assert _same(case.motion.amplitude, amplitude), f"motion.amplitude: {amplitude!r} became {case.motion.amplitude!r}"
+    written = doc.get("probes") or []
+    assert [p.name for p in case.probes] == [w["name"] for w in written]
+    for p, w in zip(case.probes, written):
+        assert _same(p.x, w["x"]) and _same(p.y, w["y"]), f"probe {p.name}: {w} became ({p.x}, {p.y})"
 
 
 @given(st.one_of(
@@ -594,4 +628,6 @@ def test_every_set_value_is_taken_or_refused_in_one_line(setting_cases, solver_n
         assert out.key and out.key.startswith(("--set", "--resolution", "--profile")), msg
     else:
         assert isinstance(out, dict) and set(overrides) <= set(out)
+        for key, value in overrides.items():  # every accepted override is the value the run gets
+            assert _same(out[key], value), f"--set {key}={value!r} became {out[key]!r}"
     assert seconds < MAX_SECONDS and peak < MAX_PEAK_BYTES, (seconds, peak, str(out)[:200])
