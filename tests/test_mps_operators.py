@@ -472,3 +472,70 @@ def test_neighbourhood_sums_match_the_separate_operators():
     dry_fused = np.zeros(n_rows, np.bool_)
     operators.mark_dry_walls_from(particles.kind, wet, dry_fused)
     assert np.array_equal(dry_separate, dry_fused) and dry_fused.any() and not dry_fused.all()
+
+
+# ---- the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) -----------------------------------
+
+#: not at a lattice distance sqrt(i^2 + j^2): the HL weight steps at re (the solver refuses those)
+HL_RADII = [2.1, 2.3, 2.6, 3.1, 3.9]
+
+
+def test_higher_order_laplacian_weight_is_the_radial_laplacian_of_the_kernel():
+    """w_HL = d2W/dr2 + (1/r) dW/dr: re / r^3 for Eq. (5) (Khayyer & Gotoh's printed weight), and for
+    Eq. (6) the same expression by finite differences of W; 0 outside re."""
+    from workbench.solvers.mps.kernels import HIGHER_ORDER, laplacian_weights
+
+    re = 2.3
+    r = np.linspace(0.5, 2.2, 18)
+    np.testing.assert_allclose(laplacian_weights(r, re, KOSHIZUKA, HIGHER_ORDER), re / r**3, rtol=1e-12)
+    h = 1e-4
+    w = lambda x: kernel_weight(x, re, NONSINGULAR)  # noqa: E731
+    radial_laplacian = (w(r + h) - 2 * w(r) + w(r - h)) / h**2 + (w(r + h) - w(r - h)) / (2 * h) / r
+    np.testing.assert_allclose(laplacian_weights(r, re, NONSINGULAR, HIGHER_ORDER), radial_laplacian, rtol=1e-5)
+    assert laplacian_weights(np.array([re, 3.0]), re, NONSINGULAR, HIGHER_ORDER).tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("radius", HL_RADII)
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_higher_order_laplacian_of_a_quadratic_field_is_exact(kernel, radius):
+    """lap (x^2 + y^2) = 4 at every interior particle of a lattice for each radius, and
+    lap (x^2, 3 y^2) = (2, 6) in the vector form of the viscous term; the PPE matrix is -HL."""
+    import scipy.sparse as sp
+    from workbench.solvers.mps.kernels import HIGHER_ORDER
+
+    lat = lattice_constants(L0, 2.1, radius, kernel, HIGHER_ORDER)
+    pos = lattice_block(16)
+    kind = np.full(len(pos), FLUID, np.int8)
+    x, y = pos[:, 0], pos[:, 1]
+    v = lists_for(pos, len(pos), lat.re_density, lat.re_laplacian)
+    inner = interior(pos, L0, int(np.ceil(radius)) + 1)
+    lap = np.zeros(len(pos))
+    operators.higher_order_laplacian(pos, x**2 + y**2, kind, v.long_start, v.long_nbr, len(pos), lat.re_laplacian,
+                                     kernel, lat.laplacian_coefficient, lap)
+    np.testing.assert_allclose(lap[inner], 4.0, rtol=1e-9)
+    same = np.zeros(len(pos))
+    operators.laplacian_of_scalar(pos, x**2 + y**2, kind, v.long_start, v.long_nbr, len(pos), lat.re_laplacian,
+                                  kernel, lat.laplacian_coefficient, same, HIGHER_ORDER)
+    np.testing.assert_allclose(same, lap, rtol=1e-12)
+    field = np.column_stack([x**2, 3 * y**2])
+    lapv = np.zeros((len(pos), 2))
+    operators.laplacian_of_vector(pos, field, v.long_start, v.long_nbr, len(pos), lat.re_laplacian, kernel,
+                                  lat.laplacian_coefficient, lapv, HIGHER_ORDER)
+    np.testing.assert_allclose(lapv[inner], np.tile([2.0, 6.0], (len(inner), 1)), rtol=1e-9)
+    surface = np.zeros(len(pos), np.bool_)
+    ip, ix, d = operators.ppe_matrix(pos, kind, surface, v.long_start, v.long_nbr, len(pos), lat.re_laplacian, kernel,
+                                     lat.laplacian_coefficient, 0.0, 1.0, None, HIGHER_ORDER)
+    A = sp.csr_matrix((d, ix, ip), shape=(len(pos), len(pos)))
+    np.testing.assert_allclose(A @ (x**2 + y**2), -lap, rtol=1e-9, atol=1e-12)
+    assert abs(A - A.T).max() < 1e-9 * abs(A).max()
+
+
+def test_higher_order_laplacian_with_the_printed_one_over_n0_is_not_consistent():
+    """Why the HL is normalised by the lattice (2 D / sum r^2 w_HL) and not by Khayyer & Gotoh's 1 / n0:
+    with 1 / n0 and Eq. (5) at re = 2.1 l0, lap (x^2 + y^2) comes out 2.83, not 4."""
+    from workbench.solvers.mps.kernels import HIGHER_ORDER
+
+    lat = lattice_constants(L0, 2.1, 2.1, KOSHIZUKA, HIGHER_ORDER)
+    printed = lat.laplacian_second_moment / lat.n0_laplacian  # (1 / n0) sum_j r_j^2 re / r_j^3
+    assert printed == pytest.approx(2.835, abs=0.001)
+    assert lat.laplacian_coefficient * lat.laplacian_second_moment == pytest.approx(4.0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import weight, weight_derivative
+from .kernels import EQ8, laplacian_weight, laplacian_weight_higher_order, weight, weight_derivative
 
 FLUID, WALL, DUMMY = 0, 1, 2
 DIM = 2.0
@@ -124,8 +124,11 @@ def mark_dry_walls_from(kind, wet, surface):
 
 
 @njit(cache=True, parallel=True)
-def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, coefficient, out):  # Eq. (8)
-    """<lap phi>_i = 2 D / (n0 lambda) sum_j (phi_j - phi_i) W (``coefficient`` = 2 D / (n0 lambda))."""
+def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, coefficient, out,
+                        laplacian=EQ8):  # Eq. (8); Khayyer & Gotoh (2010) HL
+    """<lap phi>_i = c sum_j (phi_j - phi_i) w(r_ij): Eq. (8) with w = W and c = 2 D / (n0 lambda), or
+    the HL with w = d2W/dr2 + (1/r) dW/dr and c = 2 D / sum r^2 w_HL (``laplacian``,
+    :func:`workbench.solvers.mps.kernels.laplacian_weight`; ``coefficient`` = c)."""
     for i in prange(n_rows):
         sx = 0.0
         sy = 0.0
@@ -133,7 +136,7 @@ def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, co
             j = nbr[k]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
-            w = weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel)
+            w = laplacian_weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel, laplacian)
             sx += (field[j, 0] - field[i, 0]) * w
             sy += (field[j, 1] - field[i, 1]) * w
         out[i, 0] = coefficient * sx
@@ -141,8 +144,10 @@ def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, co
 
 
 @njit(cache=True, parallel=True)
-def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_laplacian, kernel, coefficient, out):  # Eq. (8)
-    """Eq. (8) for a scalar over non-dummy neighbours (what the pressure equation discretises)."""
+def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_laplacian, kernel, coefficient, out,
+                        laplacian=EQ8):  # Eq. (8); Khayyer & Gotoh (2010) HL
+    """Eq. (8) (or the HL, ``laplacian``) for a scalar over non-dummy neighbours (what the pressure
+    equation discretises)."""
     for i in prange(n_rows):
         s = 0.0
         for k in range(start[i], start[i + 1]):
@@ -151,7 +156,28 @@ def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_laplacian, kernel
                 continue
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
-            s += (phi[j] - phi[i]) * weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel)
+            s += (phi[j] - phi[i]) * laplacian_weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel, laplacian)
+        out[i] = coefficient * s
+
+
+@njit(cache=True, parallel=True)
+def higher_order_laplacian(pos, phi, kind, start, nbr, n_rows, re, kernel, coefficient,
+                           out):  # Khayyer & Gotoh (2010) HL: <lap p>_i = c sum_j (p_j - p_i) (d2W/dr2 + (1/r) dW/dr)
+    """The higher-order Laplacian (HL) of Khayyer & Gotoh (2010), Appl. Ocean Res. 32, 124-131, in 2-D,
+    over non-dummy neighbours within re: for the kernel Eq. (5) the weight is re / r^3
+    (:func:`workbench.solvers.mps.kernels.laplacian_weight_higher_order` derives it for both kernels).
+    ``coefficient`` c = 2 D / sum_j r_j^2 w_HL over the lattice (LatticeConstants.laplacian_coefficient).
+    The PPE matrix of the enhanced scheme is -c times this stencil (``ppe_matrix(laplacian=HIGHER_ORDER)``;
+    tests/test_mps_operators.py checks that they agree)."""
+    for i in prange(n_rows):
+        s = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            if kind[j] == DUMMY:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            s += (phi[j] - phi[i]) * laplacian_weight_higher_order(np.sqrt(dx * dx + dy * dy), re, kernel)
         out[i] = coefficient * s
 
 
@@ -243,8 +269,9 @@ def gradient_conservative(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, us
 
 @njit(cache=True)
 def ppe_matrix(pos, kind, surface, start, nbr, n_rows, re_laplacian, kernel, coefficient, diag_extra, surface_diag,
-               full_occupancy=None):
-    """CSR of A = -<lap>, Eq. (8), over fluid and wall rows (dummy particles do not enter).
+               full_occupancy=None, laplacian=EQ8):  # Eq. (8); Khayyer & Gotoh (2010) HL
+    """CSR of A = -<lap>, Eq. (8) (or the HL with ``laplacian``, the same stencil with the HL weight),
+    over fluid and wall rows (dummy particles do not enter).
 
     Row i of a surface particle is ``surface_diag`` on the diagonal (p_i = 0, Dirichlet); a surface
     neighbour j adds to the diagonal only. ``diag_extra`` = rho kappa / dt^2 is the weak
@@ -284,14 +311,14 @@ def ppe_matrix(pos, kind, surface, start, nbr, n_rows, re_laplacian, kernel, coe
                 if full_occupancy is not None:
                     dx = pos[j, 0] - xi
                     dy = pos[j, 1] - yi
-                    occupied += weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel)
+                    occupied += laplacian_weight(np.sqrt(dx * dx + dy * dy), re_laplacian, kernel, laplacian)
                 continue
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             r = np.sqrt(dx * dx + dy * dy)
             if r >= re_laplacian:
                 continue
-            w = weight(r, re_laplacian, kernel)
+            w = laplacian_weight(r, re_laplacian, kernel, laplacian)
             occupied += w
             w *= coefficient
             diag += w

@@ -17,6 +17,8 @@ free surface  Eq. (12) ``density``     Eqs. (13)-(14)            Eqs. (13)-(14) 
 stabiliser    none                     none                      ``shifting``: Lind et al. (2012)
                                                                  with the surface-normal part
                                                                  removed (OPS, Khayyer et al. 2017)
+Laplacian     Eq. (8) ``eq8``, 4 l0    Eq. (8) ``eq8``, 4 l0     ``hl``: Khayyer & Gotoh (2010),
+(PPE, visc.)                                                     compact radius (docs/mps.md)
 ============  =======================  ========================  ==================================
 
 Each component is a plain function with one signature, taking the step's :class:`Fields` (the
@@ -33,7 +35,7 @@ from typing import Callable
 import numpy as np
 
 from . import operators
-from .kernels import KERNELS, LatticeConstants
+from .kernels import KERNELS, LAPLACIANS, LatticeConstants
 
 
 #: water's compressibility (1/Pa): the PPE regularisation of the traditional and the enhanced
@@ -232,7 +234,8 @@ SOURCES_OF = {"koshizuka": "Eq. (5)", "nonsingular": "Eq. (6)", "difference": "E
               "density_source": "Eq. (10)", "mixed": "Eq. (11)",
               "hs_ecs": "Khayyer & Gotoh (2009) HS + (2011) ECS", "density_surface": "Eq. (12)",
               "asymmetry": "Eqs. (13)-(14)", "none": "none",
-              "shifting": "shifting, Lind et al. (2012), surface-normal part removed (Khayyer et al. 2017)"}
+              "shifting": "shifting, Lind et al. (2012), surface-normal part removed (Khayyer et al. 2017)",
+              "eq8": "Eq. (8)", "hl": "Khayyer & Gotoh (2010) higher-order Laplacian HL"}
 
 
 @dataclass(frozen=True)
@@ -245,10 +248,15 @@ class Scheme:
     source: str
     surface: str
     stabiliser: str = "none"
+    laplacian: str = "eq8"  # the PPE's and the viscous term's Laplacian
 
     @property
     def kernel_code(self) -> int:
         return KERNELS[self.kernel]
+
+    @property
+    def laplacian_code(self) -> int:
+        return LAPLACIANS[self.laplacian]
 
     @property
     def pressure_gradient(self) -> Callable:
@@ -274,15 +282,17 @@ class Scheme:
                 "gradient": f"{self.gradient} {SOURCES_OF[self.gradient]}",
                 "ppe_source": f"{self.source} {SOURCES_OF[source_key]}",
                 "free_surface": f"{self.surface} {SOURCES_OF[surface_key]}",
-                "stabiliser": f"{self.stabiliser} ({SOURCES_OF[self.stabiliser]})"}
+                "stabiliser": f"{self.stabiliser} ({SOURCES_OF[self.stabiliser]})",
+                "laplacian": f"{self.laplacian} {SOURCES_OF[self.laplacian]}"}
 
 
 PRESENT = Scheme("present", kernel="nonsingular", gradient="conservative", source="mixed", surface="asymmetry")
 TRADITIONAL = Scheme("traditional", kernel="koshizuka", gradient="difference", source="density", surface="density")
 ENHANCED = Scheme("enhanced", kernel="nonsingular", gradient="corrected", source="mixed", surface="asymmetry",
-                  stabiliser="shifting")
+                  stabiliser="shifting", laplacian="hl")
 SCHEMES = {"present": PRESENT, "traditional": TRADITIONAL, "enhanced": ENHANCED}
 
 #: setting name -> (allowed values) for the components
 COMPONENT_CHOICES = {"kernel": tuple(KERNELS), "gradient": tuple(GRADIENTS), "ppe_source": tuple(SOURCES),
-                     "surface_detection": tuple(SURFACES), "stabiliser": tuple(STABILISERS)}
+                     "surface_detection": tuple(SURFACES), "stabiliser": tuple(STABILISERS),
+                     "laplacian": tuple(LAPLACIANS)}

@@ -34,7 +34,7 @@ from workbench.errors import SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.directory import ProbeSampler
 from . import operators
-from .kernels import kernel_weight, lattice_constants
+from .kernels import laplacian_weights, lattice_constants
 from .neighbours import VerletLists
 from .output import write_snapshot
 from .particles import DUMMY, WALL, build_particles, full_tank_lattice as _full_fluid_lattice
@@ -85,7 +85,9 @@ class Simulation:
         self.viscous = np.zeros((self.n_fluid, 2))
         self.collision_dv = np.zeros((self.n_fluid, 2))
         kernel = scheme.kernel_code
-        self.lattice = lattice_constants(l0, settings["re_number_density"], settings["re_laplacian"], kernel)
+        self.laplacian = scheme.laplacian_code  # Eq. (8) or the HL of Khayyer & Gotoh (2010)
+        self.lattice = lattice_constants(l0, settings["re_number_density"], settings["re_laplacian"], kernel,
+                                         self.laplacian)
         self.params = Parameters(
             lattice=self.lattice, kernel=kernel, rho=self.rho, gamma=settings["gamma"], beta=settings["beta"],
             alpha=settings["alpha"], surface_low=settings["surface_n_low"], surface_high=settings["surface_n_high"],
@@ -108,7 +110,8 @@ class Simulation:
         self.ppe = PressureSolver(settings["ppe_tolerance"], settings["ppe_max_iterations"],
                                   settings["amg_rebuild_every"], settings["amg_rebuild_iterations"],
                                   settings["amg_method"], settings["amg_rebuild_excess"])
-        self.surface_diag = self.lattice.laplacian_coefficient * self.lattice.n0_laplacian
+        # a Dirichlet row's diagonal: that of a full interior row (scales the row like its neighbours)
+        self.surface_diag = self.lattice.laplacian_coefficient * self.lattice.laplacian_weight_sum
         # enhanced scheme: the air side of a row's Laplacian stencil as neighbours at p = 0
         self.full_occupancy = self._full_tank_occupancy() if settings.get("ppe_air_neighbours", False) else None
         self.probe_members = self._probe_members(settings["probe_radius"] * l0)
@@ -165,7 +168,7 @@ class Simulation:
         """Per row, the Laplacian-radius weight sum of a full tank: n0 of the Laplacian for fluid rows,
         and for wall rows the sum over the walls, the dummies and the fluid lattice filling the whole
         tank (what ``ppe_matrix`` compares the particles actually there with)."""
-        occupancy = np.full(self.n_rows, self.lattice.n0_laplacian)
+        occupancy = np.full(self.n_rows, self.lattice.laplacian_weight_sum)
         walls = np.flatnonzero(self.kind == WALL)
         lattice = _full_fluid_lattice(self.case, self.l0)
         solid = self.pos[self.kind != 0]
@@ -175,7 +178,7 @@ class Simulation:
         for i in walls:
             near = tree.query_ball_point(self.pos[i], radius)
             r = np.hypot(*(others[near] - self.pos[i]).T)
-            occupancy[i] = float((kernel_weight(r, radius, self.params.kernel) * (r > 0.0)).sum())
+            occupancy[i] = float((laplacian_weights(r, radius, self.params.kernel, self.laplacian) * (r > 0.0)).sum())
         return occupancy
 
     def probe_values(self) -> np.ndarray:
@@ -197,7 +200,7 @@ class Simulation:
         if self.nu > 0.0:
             operators.laplacian_of_vector(self.pos, self.vel, lists.long_start, lists.long_nbr, self.n_fluid,
                                           lattice.re_laplacian, self.params.kernel, lattice.laplacian_coefficient,
-                                          self.viscous)  # Eq. (8)
+                                          self.viscous, self.laplacian)  # Eq. (8) or HL
             accel = accel + self.nu * self.viscous
         self.vel[: self.n_fluid] += dt * accel
         self.pos[: self.n_fluid] += dt * self.vel[: self.n_fluid]
@@ -257,7 +260,7 @@ class Simulation:
         matrix = operators.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
                                       self.n_rows, lattice.re_laplacian, self.params.kernel,
                                       lattice.laplacian_coefficient, self.rho * WATER_COMPRESSIBILITY / dt**2,
-                                      self.surface_diag, self.full_occupancy)
+                                      self.surface_diag, self.full_occupancy, self.laplacian)
         p, ok = self.ppe.solve(matrix, b, self.p[: self.n_rows])
         self._accept_pressure(p, ok, t, 0, "initial pressure equation")
         return self.ppe.stats.last_iterations
@@ -288,7 +291,7 @@ class Simulation:
         matrix = operators.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
                                       self.n_rows, lattice.re_laplacian, self.params.kernel,
                                       lattice.laplacian_coefficient, compressibility, self.surface_diag,
-                                      self.full_occupancy)
+                                      self.full_occupancy, self.laplacian)
         t0 = timers.add("ppe_assembly", t0)
         p, ok = self.ppe.solve(matrix, b, self.p[: self.n_rows])
         t0 = timers.add("ppe_solve", t0)

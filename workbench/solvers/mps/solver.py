@@ -28,7 +28,9 @@ SETTINGS_HELP = {
                   "ECS (2011) (mps-enhanced)",
     "surface_detection": "free surface: asymmetry = Eqs. (13)-(14), density = Eq. (12)",
     "re_number_density": "radius re of number density, gradient, divergence, surface vector (x l0)",
-    "re_laplacian": "radius re of the Laplacian Eq. (8): viscosity and PPE (x l0)",
+    "re_laplacian": "radius re of the Laplacian (Eq. (8) or HL): viscosity and PPE (x l0)",
+    "laplacian": "Laplacian of the PPE and the viscous term: eq8 = Eq. (8), hl = Khayyer & Gotoh's (2010) "
+                 "higher-order Laplacian, weight d2W/dr2 + (1/r) dW/dr (mps-enhanced)",
     "gamma": "blending parameter gamma of the mixed source Eq. (11)",
     "density_source_relaxation": "factor on the density source of Eq. (10) (default 1 = as printed; some MPS codes "
                                  "use ~0.2 to damp the 1 / dt^2 source, which also hides its noise: see docs/mps.md)",
@@ -122,7 +124,7 @@ class MPSSolver(Solver):
             "resolution": default_resolution(case, profile),
             "kernel": scheme.kernel, "gradient": scheme.gradient, "gradient_reference": self.gradient_reference,
             "ppe_source": scheme.source, "surface_detection": scheme.surface,
-            "re_number_density": 2.1, "re_laplacian": 4.0,
+            "re_number_density": 2.1, "re_laplacian": 4.0, "laplacian": scheme.laplacian,
             "gamma": 0.01, "density_source_relaxation": self.density_source_relaxation, "beta": 0.97,
             "alpha": 0.9, "surface_n_low": 0.8, "surface_n_high": 0.97,
             "courant": 0.2, "acceleration_number": 0.25, "dt_max": 1.0e-3, "dt_min": 1.0e-7,
@@ -144,6 +146,7 @@ class MPSSolver(Solver):
         for key, allowed in (("kernel", COMPONENT_CHOICES["kernel"]), ("gradient", COMPONENT_CHOICES["gradient"]),
                              ("ppe_source", COMPONENT_CHOICES["ppe_source"]),
                              ("surface_detection", COMPONENT_CHOICES["surface_detection"]),
+                             ("laplacian", COMPONENT_CHOICES["laplacian"]),
                              ("gradient_reference", ("self", "min")),
                              ("dummy_pressure", ("extrapolated", "none")), ("amg_method", ("rs", "sa"))):
             if settings[key] not in allowed:
@@ -174,6 +177,10 @@ class MPSSolver(Solver):
                 raise bad(key, f"must be >= 1, got {settings[key]!r}", "an integer >= 1")
         if settings["dummy_layers"] < 0:
             raise bad("dummy_layers", f"must be >= 0, got {settings['dummy_layers']!r}", "an integer >= 0")
+        if settings["laplacian"] == "hl" and _on_a_lattice_distance(settings["re_laplacian"]):
+            raise bad("re_laplacian", f"{settings['re_laplacian']!r} is a lattice distance sqrt(i^2 + j^2): the HL "
+                      "weight does not vanish at re, so lattice neighbours exactly at re would be in or out by "
+                      "rounding", "a radius between lattice distances, e.g. 2.1, 2.3, 2.6, 3.1, 3.9")
         if settings["gradient"] == "corrected":
             if settings["smooth_walls"]:
                 raise bad("smooth_walls", "applies to Eqs. (3)-(4) only: the corrected gradient needs every "
@@ -196,7 +203,8 @@ class MPSSolver(Solver):
         """The scheme the settings choose: this solver's own, or "custom" when a component was changed."""
         return Scheme(self.scheme.name if _same(self.scheme, settings) else "custom", kernel=settings["kernel"],
                       gradient=settings["gradient"], source=settings["ppe_source"],
-                      surface=settings["surface_detection"], stabiliser=settings.get("stabiliser", "none"))
+                      surface=settings["surface_detection"], stabiliser=settings.get("stabiliser", "none"),
+                      laplacian=settings["laplacian"])
 
     def run(self, case: Case, settings: dict, run_dir, progress) -> SolverResult:
         from .simulation import Simulation
@@ -230,10 +238,16 @@ class MPSSolver(Solver):
         return int(min(estimate, 1e15))
 
 
+def _on_a_lattice_distance(radius: float, tol: float = 1e-6) -> bool:
+    """Whether ``radius`` (x l0) is sqrt(i^2 + j^2) for some integers i, j."""
+    m = int(math.ceil(radius)) + 1
+    return any(abs(math.hypot(i, j) - radius) < tol for i in range(m + 1) for j in range(m + 1))
+
+
 def _same(scheme: Scheme, settings: dict) -> bool:
-    return (scheme.kernel, scheme.gradient, scheme.source, scheme.surface, scheme.stabiliser) == (
+    return (scheme.kernel, scheme.gradient, scheme.source, scheme.surface, scheme.stabiliser, scheme.laplacian) == (
         settings["kernel"], settings["gradient"], settings["ppe_source"], settings["surface_detection"],
-        settings.get("stabiliser", "none"))
+        settings.get("stabiliser", "none"), settings["laplacian"])
 
 
 class MPSTraditionalSolver(MPSSolver):
@@ -261,7 +275,9 @@ class MPSEnhancedSolver(MPSSolver):
 
     name = "mps-enhanced"
     variant = "enhanced"
-    version = "1"
+    #: 2: the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) at a compact radius in the PPE and
+    #: the viscous term, instead of Eq. (8) at 4 l0
+    version = "2"
     plan_order = 35
     report_order = 25
     reference_rank = 15
@@ -276,6 +292,8 @@ class MPSEnhancedSolver(MPSSolver):
     compressibility = WATER_COMPRESSIBILITY
     smooth_walls = False
     shifting_coefficient = 5.0
+    #: the HL's radius (x l0), chosen by measurement among 2.1-2.6 (docs/mps.md)
+    re_laplacian = 2.1
 
     def default_settings(self, case: Case, profile: str = "default") -> dict:
         settings = super().default_settings(case, profile)
@@ -287,7 +305,9 @@ class MPSEnhancedSolver(MPSSolver):
             "shifting_coefficient": self.shifting_coefficient, "shifting_speed_floor": 1.0,
             "shifting_max_diffusion": 0.2,
             "error_compensation": True, "ppe_air_neighbours": True, "walls_above_water_dry": True,
-            "correction_min_eigenvalue": 0.2})
+            "correction_min_eigenvalue": 0.2,
+            # Khayyer & Gotoh's (2010) HL on a compact support (docs/mps.md, "The Laplacian")
+            "laplacian": self.scheme.laplacian, "re_laplacian": self.re_laplacian})
         return settings
 
 
