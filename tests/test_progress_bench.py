@@ -81,3 +81,23 @@ def test_bench_measures_a_solver_and_writes_its_figures(tmp_path):
     assert fig["solver"] == "linear" and fig["simulated_s"] == 0.5 and fig["steps"] > 0
     assert fig["projected_wall_for_10s"] == pytest.approx(fig["wall_s"] * 20, rel=1e-9)
     assert "warm-up" in r.stderr and "projected 10s" in r.stdout
+
+
+def test_bench_records_cpu_threads_and_load_and_appends_its_history(tmp_path):
+    """Each bench figure carries the run's CPU seconds and the load average around it (a busy machine
+    and a slower code look the same in wall time alone), and with $WORKBENCH_BENCH_HISTORY one CSV
+    row per figure is appended there."""
+    import csv
+    import os
+
+    out, history = tmp_path / "bench.json", tmp_path / "bench.csv"
+    env = {**os.environ, "WORKBENCH_BENCH_HISTORY": str(history)}
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-m", "workbench", "bench", "linear", "--end-time", "0.2", "--json", out],
+                           capture_output=True, text=True, cwd=tmp_path, env=env)
+        assert r.returncode == 0, r.stderr
+    fig = json.loads(out.read_text())["figures"][0]
+    assert fig["cpu_s"] > 0 and fig["load_before"] >= 0 and fig["load_after"] >= 0
+    rows = list(csv.DictReader(history.open()))
+    assert len(rows) == 2 and rows[0]["solver"] == "linear" and float(rows[1]["cpu_s"]) > 0
+    assert "process cpu=" in r.stdout

@@ -3,23 +3,55 @@
 Each measured run is a fresh `workbench run` subprocess in a temporary run root, so its peak memory
 is its own. A short warm-up run first fills numba's on-disk cache, so the figures are for cached
 code (the compile time is printed separately).
+
+Each figure also carries the run's CPU seconds (the child process's own accounting), its thread
+count and the machine's load average before and after it: on a shared machine the wall time of a
+run with two threads doubles when another job holds a core (the level set's first second of case1:
+4.5 s on one thread, ~2 s on two on a quiet machine, docs/mps.md "The level-set bench"), and only
+these figures tell a slower code from a busier machine. With ``$WORKBENCH_BENCH_HISTORY`` set to a
+CSV path each figure is appended to it as one row (``reports/history/bench.csv`` holds the
+committed ones), so that the next regression shows against the same columns.
 """
 
 from __future__ import annotations
 
+import csv
 import json
+import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 from workbench.model.case import load_case
 from workbench.errors import WorkbenchError
-from workbench.rundir.directory import RunRecord, format_counts
+from workbench.rundir.directory import RunRecord, format_counts, git_commit
 from workbench.solvers.registry import get_solver
 
 SIMULATED_TARGET_S = 10.0
+HISTORY_ENV = "WORKBENCH_BENCH_HISTORY"
+HISTORY_COLUMNS = ("date", "commit", "solver", "variant", "case", "simulated_s", "resolution", "steps", "wall_s",
+                   "cpu_s", "threads", "load_before", "load_after")
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _append_history(path: Path, fig: dict) -> None:
+    new = not path.is_file()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a", newline="") as f:
+        writer = csv.writer(f)
+        if new:
+            writer.writerow(HISTORY_COLUMNS)
+        writer.writerow([fig.get(c, "") if c not in ("date", "commit") else
+                         (datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M") if c == "date" else git_commit())
+                         for c in HISTORY_COLUMNS])
 
 
 def _run(case: str, solver: str, end_time: float, resolution: float | None, overrides: dict, root: Path) -> RunRecord:
@@ -48,7 +80,10 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
         warmup = time.perf_counter() - t0
         print(f"bench {solver_name} on {case_name}: warm-up (compile + cache) {warmup:.1f} s", file=sys.stderr)
         for label, extra in solver.bench_settings(case):
+            load_before = os.getloadavg()[0]
+            cpu0 = _children_cpu()
             rec = _run(case_name, solver_name, end_time, resolution, {**overrides, **extra}, root)
+            cpu = _children_cpu() - cpu0  # the whole child process (start-up included)
             m = rec.meta
             wall = float(m["wall_time_s"])
             steps = int(m.get("steps") or 0)
@@ -61,6 +96,7 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                 "element_steps_per_s": n * steps / wall if wall and n else None,
                 f"projected_wall_for_{SIMULATED_TARGET_S:g}s": wall * SIMULATED_TARGET_S / end_time,
                 "peak_rss_mb": m.get("peak_rss_mb"), "threads": m.get("threads"), "details": m.get("details", {}),
+                "cpu_s": round(cpu, 2), "load_before": round(load_before, 2), "load_after": round(os.getloadavg()[0], 2),
             }
             figures.append(fig)
             proj = fig[f"projected_wall_for_{SIMULATED_TARGET_S:g}s"]
@@ -68,7 +104,10 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                   f"wall={wall:.2f}s steps/s={fig['steps_per_s'] or 0:.1f} "
                   f"elem-steps/s={(fig['element_steps_per_s'] or 0):.3g} "
                   f"projected {SIMULATED_TARGET_S:g}s: {proj:.1f}s peak RSS={fig['peak_rss_mb']} MB"
-                  + (f" threads={fig['threads']}" if fig["threads"] else ""))
+                  + (f" threads={fig['threads']}" if fig["threads"] else "")
+                  + f" process cpu={fig['cpu_s']:.1f}s load={fig['load_before']:.2f}->{fig['load_after']:.2f}")
+            if os.environ.get(HISTORY_ENV):
+                _append_history(Path(os.environ[HISTORY_ENV]), fig)
             timers = (fig["details"] or {}).get("timers_s") or {}
             if timers:  # where the time goes (the in-house solvers' stage timers)
                 total = sum(timers.values()) or 1.0
