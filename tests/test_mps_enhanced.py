@@ -69,9 +69,11 @@ def _check_rest(rec, p90_bound: float, late_from: float):
 def test_enhanced_hydrostatic_tank_at_rest_first_second(runs_root):
     """Case1's layer at rest, 6 mm, 1 s (default suite; the 3 s run below is validate-marked):
     the wall pressure at y = 0.024 and 0.06 m on both walls averages rho g (h - y) within 2 %
-    (measured: -0.3 % and +0.6 %), and the bulk of the fluid (90th-percentile speed) stays below
-    0.01 sqrt(g h) = 11 mm/s (measured: at most 7.8 mm/s in the first second; the present scheme's
-    lattice rearranges within 0.3 s and reaches 27-93 mm/s)."""
+    (measured, version 2 with the HL at 2.1 l0: +0.8 % and +1.3 %; version 1, Eq. (8) at 4 l0: +0.5 %
+    and +0.9 %), and the bulk of the fluid (90th-percentile speed) stays below 0.01 sqrt(g h) =
+    10.8 mm/s (measured: at most 10.7 mm/s in the first second with the HL, 9.7 mm/s with Eq. (8) at
+    4 l0, 13.7 mm/s with Eq. (8) at 2.1 l0; the present scheme's lattice rearranges within 0.3 s and
+    reaches 27-93 mm/s)."""
     _check_rest(_rest_run(runs_root, 1.0), 0.01, 0.3)
 
 

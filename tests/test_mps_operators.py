@@ -539,3 +539,18 @@ def test_higher_order_laplacian_with_the_printed_one_over_n0_is_not_consistent()
     printed = lat.laplacian_second_moment / lat.n0_laplacian  # (1 / n0) sum_j r_j^2 re / r_j^3
     assert printed == pytest.approx(2.835, abs=0.001)
     assert lat.laplacian_coefficient * lat.laplacian_second_moment == pytest.approx(4.0)
+
+
+def test_corrected_gradient_in_one_pass_gives_the_same_bits_as_the_two_operators():
+    """The fused pass (C_i and the corrected gradient together, what the step runs) against
+    correction_matrices + gradient_corrected on a disordered block with a free edge, and with a
+    nearly singular neighbourhood (C_i = I) at a lone particle."""
+    pos = _perturbed_block(14, 0.2)
+    pos = np.ascontiguousarray(np.vstack([pos, [[0.1 + 0.16, 0.1 + 0.02]]]))  # a splash particle off the edge
+    phi = np.sin(40 * pos[:, 0]) + pos[:, 1] ** 2
+    separate, _, lat, v = _corrected_gradient(pos, phi)
+    kind = np.full(len(pos), FLUID, np.int8)
+    fused = np.zeros((len(pos), 2))
+    operators.gradient_corrected_in_one_pass(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_density,
+                                             NONSINGULAR, lat.n0, True, 0.2, fused)
+    assert np.array_equal(fused, separate)

@@ -481,6 +481,22 @@ def collision_velocity_change(pos, vel, kind, start, nbr, n_fluid, distance, res
 # ---- the enhanced scheme (docs/mps.md, "mps-enhanced": every formula with its source) ---------------
 
 
+@njit(cache=True, inline="always")
+def _corrective_inverse(mxx, mxy, myy, n0, min_eigenvalue):
+    """(C_xx, C_xy, C_yy) of C_i = M_i^-1 from the raw sums of M_i (before the D / n0 factor); the
+    identity where M_i's smaller eigenvalue is below ``min_eigenvalue`` (see :func:`correction_matrices`)."""
+    scale = DIM / n0
+    mxx *= scale
+    mxy *= scale
+    myy *= scale
+    half_trace = 0.5 * (mxx + myy)
+    smallest = half_trace - np.sqrt(0.25 * (mxx - myy) ** 2 + mxy * mxy)
+    det = mxx * myy - mxy * mxy
+    if smallest < min_eigenvalue or det <= 0.0:
+        return 1.0, 0.0, 1.0
+    return myy / det, -mxy / det, mxx / det
+
+
 @njit(cache=True, parallel=True)
 def correction_matrices(pos, kind, start, nbr, n_rows, re, kernel, n0, include_dummy, min_eigenvalue,
                         out):  # Khayyer & Gotoh (2011), the corrective matrix C_i
@@ -508,23 +524,11 @@ def correction_matrices(pos, kind, start, nbr, n_rows, re, kernel, n0, include_d
                 mxx += c * dx * dx
                 mxy += c * dx * dy
                 myy += c * dy * dy
-        scale = DIM / n0
-        mxx *= scale
-        mxy *= scale
-        myy *= scale
-        half_trace = 0.5 * (mxx + myy)
-        smallest = half_trace - np.sqrt(0.25 * (mxx - myy) ** 2 + mxy * mxy)
-        det = mxx * myy - mxy * mxy
-        if smallest < min_eigenvalue or det <= 0.0:
-            out[i, 0, 0] = 1.0
-            out[i, 0, 1] = 0.0
-            out[i, 1, 0] = 0.0
-            out[i, 1, 1] = 1.0
-        else:
-            out[i, 0, 0] = myy / det
-            out[i, 0, 1] = -mxy / det
-            out[i, 1, 0] = -mxy / det
-            out[i, 1, 1] = mxx / det
+        c00, c01, c11 = _corrective_inverse(mxx, mxy, myy, n0, min_eigenvalue)
+        out[i, 0, 0] = c00
+        out[i, 0, 1] = c01
+        out[i, 1, 0] = c01
+        out[i, 1, 1] = c11
 
 
 @njit(cache=True, parallel=True)
@@ -549,6 +553,44 @@ def gradient_corrected(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, inclu
         gy *= DIM / n0
         out[i, 0] = correction[i, 0, 0] * gx + correction[i, 0, 1] * gy
         out[i, 1] = correction[i, 1, 0] * gx + correction[i, 1, 1] * gy
+
+
+@njit(cache=True, parallel=True)
+def gradient_corrected_in_one_pass(pos, phi, kind, start, nbr, n_rows, re, kernel, n0, include_dummy, min_eigenvalue,
+                                   out):  # Khayyer & Gotoh (2011), corrected gradient and its C_i in one pass
+    """:func:`correction_matrices` and :func:`gradient_corrected` (``use_min`` False) fused into one loop
+    over the neighbours: the step needs C_i only for this one gradient, and both sums run over the same
+    neighbours with the same weight W / r^2. Every term is the same expression in the same order as
+    in the two separate operators, so the result is the same to the last bit
+    (tests/test_mps_operators.py); it saves one pass over the short lists per step."""
+    for i in prange(n_rows):
+        mxx = 0.0
+        mxy = 0.0
+        myy = 0.0
+        gx = 0.0
+        gy = 0.0
+        reference = phi[i]
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            if kind[j] == DUMMY and not include_dummy:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 < re * re and r2 > 0.0:
+                w = weight(np.sqrt(r2), re, kernel)
+                c = w / r2
+                mxx += c * dx * dx
+                mxy += c * dx * dy
+                myy += c * dy * dy
+                g = (phi[j] - reference) / r2 * w
+                gx += g * dx
+                gy += g * dy
+        gx *= DIM / n0
+        gy *= DIM / n0
+        c00, c01, c11 = _corrective_inverse(mxx, mxy, myy, n0, min_eigenvalue)
+        out[i, 0] = c00 * gx + c01 * gy
+        out[i, 1] = c01 * gx + c11 * gy
 
 
 @njit(cache=True, parallel=True)

@@ -123,6 +123,13 @@ def correction_matrices(fields: Fields, params: Parameters) -> np.ndarray:  # Kh
 
 def gradient_corrected(fields: Fields, p: np.ndarray, params: Parameters) -> np.ndarray:  # Khayyer & Gotoh (2011)
     lattice = params.lattice
+    if fields.correction is None and not params.gradient_min_reference:
+        # C_i is needed only here: made in the same pass as the gradient (same bits, one pass fewer)
+        out = np.zeros((fields.n_fluid, 2))
+        operators.gradient_corrected_in_one_pass(fields.pos, p, fields.kind, fields.start, fields.nbr, fields.n_fluid,
+                                                 lattice.re_density, params.kernel, lattice.n0,
+                                                 params.dummy_in_gradient, params.correction_min_eigenvalue, out)
+        return out
     correction = correction_matrices(fields, params)
     out = np.zeros((fields.n_fluid, 2))
     operators.gradient_corrected(fields.pos, p, fields.kind, fields.start, fields.nbr, fields.n_fluid,
