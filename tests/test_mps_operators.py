@@ -554,3 +554,19 @@ def test_corrected_gradient_in_one_pass_gives_the_same_bits_as_the_two_operators
     operators.gradient_corrected_in_one_pass(pos, phi, kind, v.short_start, v.short_nbr, len(pos), lat.re_density,
                                              NONSINGULAR, lat.n0, True, 0.2, fused)
     assert np.array_equal(fused, separate)
+
+
+def test_the_laplacian_settings_are_checked_and_the_paper_schemes_keep_eq8_at_4_l0():
+    from workbench.errors import InputError
+    from workbench.solvers.registry import get_solver
+
+    case = load_case("case1")
+    for name in ("mps", "mps-traditional"):
+        settings = get_solver(name).resolve_settings(case, {}, "default")
+        assert (settings["laplacian"], settings["re_laplacian"]) == ("eq8", 4.0)
+    enhanced = get_solver("mps-enhanced")
+    settings = enhanced.resolve_settings(case, {}, "default")
+    assert (settings["laplacian"], settings["re_laplacian"]) == ("hl", 2.1)
+    for bad in ({"laplacian": "hl2"}, {"re_laplacian": 4.0}, {"re_laplacian": 2.236068}):
+        with pytest.raises(InputError):
+            enhanced.resolve_settings(case, bad, "default")
