@@ -71,8 +71,9 @@ def laplacian_weight_higher_order(r, re, kernel):  # Khayyer & Gotoh (2010) HL: 
     2 re / r^3 - re / r^3 = re / r^3 (the paper's printed form). For Eq. (6), W = re / q - 1 with
     q = 0.85 r + 0.15 re: dW/dr = -0.85 re / q^2, d2W/dr2 = 2 (0.85)^2 re / q^3, so the weight is
     re (1.445 / q^3 - 0.85 / (r q^2)) = re (0.7225 r - 0.1275 re) / (r q^3). That is negative for
-    r < 0.1765 re (0.37 l0 at re = 2.1 l0; collisions keep pairs above 0.8-0.9 l0), where it is
-    taken as 0 so that the PPE matrix stays an M-matrix (positive off-diagonal weights only).
+    r < 0.1765 re (0.37 l0 at re = 2.1 l0; the collision model stops pairs closer than 0.8-0.9 l0
+    from approaching), where it is taken as 0 so that the PPE matrix stays an M-matrix (positive
+    off-diagonal weights only).
 
     Unlike W the HL weight does not vanish at re (re / r^3 -> 1 / re^2): its support ends with a
     step. The normalisation c is not the paper's 1 / n0 (see :func:`lattice_constants`)."""
