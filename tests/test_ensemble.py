@@ -131,6 +131,15 @@ def test_ensemble_members_differ_are_stated_and_are_reused(small_case, tmp_path,
     stamps = {d: (d / "meta.json").stat().st_mtime_ns for d in dirs}
     assert ensemble(str(small_case.path), "levelset", 3, profile="quick", runs_root=runs) == 0
     assert {d: (d / "meta.json").stat().st_mtime_ns for d in dirs} == stamps
+    # the solver's run in a comparison is member 0, even when its settings are no longer the
+    # defaults (a later version added a setting) and a perturbed member is newer
+    from workbench.compare.case_compare import latest_runs
+
+    meta0 = json.loads((metas[0] / "meta.json").read_text())
+    meta0["settings"]["cfl"] = 0.123
+    meta0["finished"] = "2000-01-01T00:00:00+00:00"
+    (metas[0] / "meta.json").write_text(json.dumps(meta0))
+    assert latest_runs(small_case, runs, profile="quick")["levelset"].path == metas[0]
 
 
 def test_validate_plans_members_for_cases_with_an_experiment_and_perturbable_solvers():

@@ -55,7 +55,7 @@ from workbench.signals.impact_measures import ImpactMeasures, sprague_geers
 from workbench.signals.measures import best_lag, error_norms, high_frequency_share, resample
 
 # a run's signals and the matching of their impacts (shared with the convergence study)
-from .ensembles import find_members, impact_peaks, member_impacts, register_rows
+from .ensembles import find_members, impact_peaks, member_impacts, member_index, register_rows
 from .impacts import (Signal, _experiment_signal, _like_reference, _match_impacts, _reference_impacts,
                       _run_signals, reference_measures)
 
@@ -103,6 +103,8 @@ def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: b
     an older one that got further."""
     found: dict[str, RunRecord] = {}
     overridden: dict[str, RunRecord] = {}
+    #: ensemble members (perturbed copies): a solver's run only where it has no other
+    members: dict[str, RunRecord] = {}
     partial: dict[str, RunRecord] = {}
     for rec in find_runs(runs_root, case=case.name, complete_only=False):
         if rec.meta.get("case", {}).get("content_hash") != case.content_hash():
@@ -111,13 +113,17 @@ def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: b
             continue
         if rec.complete:
             # a run with the profile's own settings (the plan's) before one with overrides (a
-            # convergence study's finer grid, a --set experiment), whichever is newer
-            (found if has_profile_settings(rec, case) else overridden).setdefault(rec.solver, rec)
+            # convergence study's finer grid, a --set experiment, a run of older defaults),
+            # whichever is newer, and an ensemble member only last
+            if member_index(rec):
+                members.setdefault(rec.solver, rec)
+            else:
+                (found if has_profile_settings(rec, case) else overridden).setdefault(rec.solver, rec)
         elif include_incomplete and rec.status == "failed" and _has_samples(rec):
             best = partial.get(rec.solver)
             if best is None or _reached(rec) > _reached(best):  # newest first: ties keep the newer
                 partial[rec.solver] = rec
-    for solver, rec in list(overridden.items()) + list(partial.items()):
+    for solver, rec in list(overridden.items()) + list(members.items()) + list(partial.items()):
         found.setdefault(solver, rec)
     return {s: found[s] for s in sorted(found, key=report_rank)}
 
