@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import EQ8, laplacian_weight, laplacian_weight_higher_order, weight, weight_derivative
+from .kernels import EQ8, HIGHER_ORDER, laplacian_weight, weight, weight_derivative
 
 FLUID, WALL, DUMMY = 0, 1, 2
 DIM = 2.0
@@ -160,25 +160,17 @@ def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_laplacian, kernel
         out[i] = coefficient * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def higher_order_laplacian(pos, phi, kind, start, nbr, n_rows, re, kernel, coefficient,
                            out):  # Khayyer & Gotoh (2010) HL: <lap p>_i = c sum_j (p_j - p_i) (d2W/dr2 + (1/r) dW/dr)
     """The higher-order Laplacian (HL) of Khayyer & Gotoh (2010), Appl. Ocean Res. 32, 124-131, in 2-D,
     over non-dummy neighbours within re: for the kernel Eq. (5) the weight is re / r^3
     (:func:`workbench.solvers.mps.kernels.laplacian_weight_higher_order` derives it for both kernels).
     ``coefficient`` c = 2 D / sum_j r_j^2 w_HL over the lattice (LatticeConstants.laplacian_coefficient).
-    The PPE matrix of the enhanced scheme is -c times this stencil (``ppe_matrix(laplacian=HIGHER_ORDER)``;
+    It is the one neighbour sum of :func:`laplacian_of_scalar` with the HL weight; the PPE matrix of
+    the enhanced scheme is -c times this stencil (``ppe_matrix(laplacian=HIGHER_ORDER)``;
     tests/test_mps_operators.py checks that they agree)."""
-    for i in prange(n_rows):
-        s = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            if kind[j] == DUMMY:
-                continue
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            s += (phi[j] - phi[i]) * laplacian_weight_higher_order(np.sqrt(dx * dx + dy * dy), re, kernel)
-        out[i] = coefficient * s
+    laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re, kernel, coefficient, out, HIGHER_ORDER)
 
 
 @njit(cache=True)
