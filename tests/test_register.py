@@ -309,3 +309,26 @@ def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_p
     verdict = html.split('id="verification"')[0]
     assert "against the experiment's own scatter" in verdict and '<td class="warn">3/4</td>' in verdict
     assert (tmp_path / "report" / "figures" / "spheric10_sensor1_register.png").is_file()
+
+
+def test_a_register_without_a_curve_scores_every_solver_the_reference_solver_too(tmp_path, monkeypatch,
+                                                                                 planted_case_file, series_solver):
+    """A source of a register alone: the impacts are the reference solver's, and every solver, the
+    reference included, is scored against the register."""
+    source = REGISTER_SOURCE.split("[[curve]]\nfile = \"p1.csv\"")[0] + REGISTER_SOURCE.split(
+        'probe = "P1"\n[[curve]]', 1)[1].join(["[[curve]]", ""])
+    assert 'kind = "series"' not in source and 'kind = "register"' in source
+    register = np.linspace(1000.0, 5000.0, 41)[:, None].repeat(3, axis=1)
+    _write_source(tmp_path / "src", (register / 1000.0).tolist(), source=source)
+    case = load_case(planted_case_file("register_only", "src"))
+    heights = {"openfoam": [1500.0, 3000.0, 4900.0], "levelset": [6000.0, 2000.0, 3000.0]}
+    monkeypatch.setattr(runner, "get_solver",
+                        lambda name: series_solver(name, lambda t: _pulses(t, heights[name], width=0.02))())
+    for name in heights:
+        runner.run_case(case, name, runs_root=tmp_path / "runs", show_progress=False)
+    pc = compare_case(case, runs_root=tmp_path / "runs").probes[0]
+    assert pc.reference_kind == "solver:openfoam"
+    for name, hs in heights.items():
+        got = [r["percentile"] for r in pc.register_rows[name]]
+        want = [percentile_in(register[:, 0], h) for h in hs]
+        assert got == pytest.approx(want), name

@@ -225,6 +225,9 @@ def compare_probe(case: Case, probe_name: str, runs: dict[str, RunRecord], exper
     pc.reference_measures = reference_measures(ref, impacts, half_window, level_window)
     for label, sig in signals.items():
         if ref_kind == f"solver:{label}":
+            if pc.register is not None:  # a register without a curve: the reference solver is scored too
+                own = impacts.rename(columns={"t": "t_ref"}).assign(impulse=np.nan)
+                _scatter(pc, label, runs[label], own, (members or {}).get(label, []))
             continue
         like = _like_reference(sig, ref)
         matched = _match_impacts(impacts, like, half_window, ref, pc.reference_measures, level_window)
