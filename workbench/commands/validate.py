@@ -261,10 +261,12 @@ def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[st
             runs_root: Path | None, report_dir: Path, update_baseline: bool, interrupted: bool, wall: float,
             history_dir: Path | None, baseline_dir: Path | None, problems: list[str] | None = None) -> int:
     """The steps after the runs, each its own function, then the exit status."""
-    from workbench.report.history import BASELINE_DIR
+    from workbench.files import records_dir
     from workbench.verification import verification_rows
 
-    baseline_dir = Path(baseline_dir or BASELINE_DIR)
+    # the records' folder read now, not at import: $WORKBENCH_RECORDS as it stands for this call
+    history_dir = Path(history_dir) if history_dir else records_dir() / "history"
+    baseline_dir = Path(baseline_dir) if baseline_dir else records_dir() / "baselines"
     problems = problems or []
     failures = [r for r in results if r.status == "failed"]
     rows = verification_rows(results)
@@ -276,14 +278,14 @@ def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[st
     return exit_status(interrupted, failures, problems, res.regressions)
 
 
-def _record(results: list[TaskResult], rows: list[dict], profile: str, history_dir: Path | None) -> None:
+def _record(results: list[TaskResult], rows: list[dict], profile: str, history_dir: Path) -> None:
     """The wall time of every new run (for the next plan's expected time) and every verification value."""
-    from workbench.report.history import HISTORY_DIR, record_verification_history
+    from workbench.report.history import record_verification_history
 
     fresh = [RunRecord(r.run_dir) for r in results if r.status == "complete" and r.run_dir is not None]
-    record_costs(fresh, (Path(history_dir) / COSTS_FILE.name) if history_dir else COSTS_FILE)
+    record_costs(fresh, Path(history_dir) / COSTS_FILE.name)
     if rows:
-        record_verification_history(rows, profile, Path(history_dir) if history_dir else HISTORY_DIR)
+        record_verification_history(rows, profile, Path(history_dir))
 
 
 def _write_run_lists(results: list[TaskResult], rows: list[dict], profile: str, report_dir: Path,

@@ -306,10 +306,11 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
     ``verification`` (rows of :func:`workbench.verification.verification_rows`) opens the report as
     its verification table; ``extra_regressions`` (e.g. verification checks that passed at the
     baseline) join the metric regressions; ``failed_runs`` are listed on the first page."""
-    from .history import BASELINE_DIR, HISTORY_DIR
+    from workbench.files import records_dir
 
-    history_dir = Path(history_dir or HISTORY_DIR)
-    baseline_dir = Path(baseline_dir or BASELINE_DIR)
+    # the records' folder read now, not at import: $WORKBENCH_RECORDS as it stands for this call
+    history_dir = Path(history_dir) if history_dir else records_dir() / "history"
+    baseline_dir = Path(baseline_dir) if baseline_dir else records_dir() / "baselines"
     global_notes: list[str] = []
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
