@@ -241,7 +241,8 @@ def _scatter(pc: ProbeComparison, label: str, rec: RunRecord, matched: pd.DataFr
              members: list[RunRecord]) -> None:
     """Step 7: the run's own impact peaks, its members' and the register rows."""
     pc.own_peaks[label] = impact_peaks(rec, pc.probe, matched, pc.half_window)
-    pc.members[label] = member_impacts(members, pc.probe, pc) if len(members) > 1 else []
+    pc.members[label] = (member_impacts(members, pc.probe, pc, rec, pc.own_peaks[label]) if len(members) > 1
+                         else [])
     if pc.register is not None:
         pc.register_rows[label] = register_rows(pc, label, pc.own_peaks[label], pc.members[label], pc.register)
 
@@ -368,7 +369,11 @@ def compare_case(case: Case, runs: dict[str, RunRecord] | None = None, experimen
     from .convergence import find_studies
     from .validation_uncertainty import validation_rows
 
-    members = {solver: find_members(rec, runs_root) if rec.complete else [rec] for solver, rec in runs.items()}
+    # the complete runs of the case, read once for every solver's members (the runs' own root by default)
+    root = runs_root if runs_root is not None or not runs else next(iter(runs.values())).path.parent.parent
+    complete = find_runs(root, case=case.name) if runs else []
+    members = {solver: find_members(rec, candidates=complete) if rec.complete else [rec]
+               for solver, rec in runs.items()}
     cmp = CaseComparison(case, runs, experiment,
                          [compare_probe(case, p.name, runs, experiment, members) for p in case.probes], profile)
     cmp.members = {solver: [str(r.path) for r in recs] for solver, recs in members.items()}

@@ -27,7 +27,7 @@ from workbench.rundir.directory import RunRecord, find_runs
 from workbench.solvers.base import MEMBER, SEED
 
 from .impacts import _like_reference, _match_impacts, _run_signals
-from .register_scores import compare_samples, ensemble_spread, score_peak
+from .register_scores import compare_samples, ensemble_spread, percentile_in, register_statistics, score_peak
 
 PEAK_FROM_MAXIMA = "interval maxima"
 PEAK_FROM_SAMPLES = "probe samples (no probe_maxima.csv)"
@@ -41,18 +41,20 @@ def _without_member(settings: dict | None) -> str:
     return json.dumps({k: v for k, v in (settings or {}).items() if k not in (MEMBER, SEED)}, sort_keys=True)
 
 
-def find_members(rec: RunRecord, runs_root: Path | None = None) -> list[RunRecord]:
+def find_members(rec: RunRecord, runs_root: Path | None = None,
+                 candidates: list[RunRecord] | None = None) -> list[RunRecord]:
     """The complete runs that are ensemble members of ``rec`` (``rec`` itself included), by member index
-    (the newest run of each index)."""
+    (the newest run of each index), among ``candidates`` (complete runs, newest first) or the run root's."""
     meta = rec.meta
     case_hash = meta.get("case", {}).get("content_hash")
     profile = meta.get("profile", "default")
     mine = _without_member(meta.get("settings"))
     found: dict[int, RunRecord] = {}
-    for other in find_runs(runs_root if runs_root is not None else rec.path.parent.parent, case=rec.case_name,
-                           solver=rec.solver):
+    if candidates is None:
+        candidates = find_runs(runs_root if runs_root is not None else rec.path.parent.parent, case=rec.case_name)
+    for other in candidates:
         m = other.meta
-        if (m.get("case", {}).get("content_hash") != case_hash or m.get("profile", "default") != profile
+        if (other.solver != rec.solver or m.get("case", {}).get("content_hash") != case_hash or m.get("profile", "default") != profile
                 or m.get("solver_version") != meta.get("solver_version")
                 or _without_member(m.get("settings")) != mine):
             continue
@@ -94,18 +96,24 @@ def impact_peaks(rec: RunRecord, probe: str, matched: pd.DataFrame, half_window:
     return out
 
 
-def member_impacts(members: list[RunRecord], probe: str, pc) -> list[dict[str, Any]]:
-    """Every member's impacts of ``probe`` matched against the comparison's reference impacts."""
+def member_impacts(members: list[RunRecord], probe: str, pc, run: RunRecord,
+                   run_impacts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every member's impacts of ``probe`` matched against the comparison's reference impacts (the
+    compared run's own, ``run_impacts``, are taken as they are, not matched again)."""
     out = []
-    signals = _run_signals({str(i): rec for i, rec in enumerate(members)}, probe)
+    others = {str(i): rec for i, rec in enumerate(members) if rec.path != run.path}
+    signals = _run_signals(others, probe)
     for i, rec in enumerate(members):
-        sig = signals.get(str(i))
-        if sig is None:
+        if rec.path == run.path:
+            impacts = run_impacts
+        elif str(i) in signals:
+            matched = _match_impacts(pc.reference_impacts, _like_reference(signals[str(i)], pc.reference),
+                                     pc.half_window, pc.reference, pc.reference_measures, pc.level_window)
+            impacts = impact_peaks(rec, probe, matched, pc.half_window)
+        else:
             continue
-        matched = _match_impacts(pc.reference_impacts, _like_reference(sig, pc.reference), pc.half_window,
-                                 pc.reference, pc.reference_measures, pc.level_window)
         out.append({"member": member_index(rec), "seed": (rec.meta.get("settings") or {}).get(SEED),
-                    "run_dir": str(rec.path), "impacts": impact_peaks(rec, probe, matched, pc.half_window)})
+                    "run_dir": str(rec.path), "impacts": impacts})
     return out
 
 
@@ -123,14 +131,14 @@ def register_rows(pc, solver: str, own: list[dict[str, Any]], members: list[dict
             row.update(sampled_peak=mine["sampled_peak"], t_peak=mine["t_peak"], peak_from=mine["peak_from"])
         else:
             row.update(peak=None, percentile=None, inside_band=None, iqr_distance=None,
-                       register=score_peak(values, float(np.median(values)))["register"],
+                       register=register_statistics(values),
                        note="no matched impact" if mine is not None else "the reference has no such impact")
         peaks = _member_values(members, k, "peak")
         if len(members) > 1:
             row["members"] = {"n_runs": len(members), "peaks": [None if not np.isfinite(v) else v for v in peaks],
                               "spread": ensemble_spread(np.array(peaks)),
                               "versus_register": compare_samples(np.array(peaks), values),
-                              "percentiles": [None if not np.isfinite(v) else score_peak(values, v)["percentile"]
+                              "percentiles": [None if not np.isfinite(v) else percentile_in(values, v)
                                               for v in peaks]}
         rows.append(row)
     return rows
