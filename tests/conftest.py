@@ -108,13 +108,11 @@ def series_solver():
     import numpy as np
 
     from workbench.solvers.base import Solver, SolverResult
+    from workbench.solvers.settings import SettingTable
 
     def make(name: str, pressure):
         class Series(Solver):
-            settings_help = {"resolution": "unused"}
-
-            def default_settings(self, case, profile="default"):
-                return {"resolution": 0.01}
+            settings = SettingTable.from_defaults({"resolution": 0.01}, {"resolution": "unused"})
 
             def run(self, case, settings, run_dir, progress):
                 times = run_dir.sampler.times

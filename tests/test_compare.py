@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.model.case import load_case
 from workbench.compare.case_compare import compare_case
 from workbench.signals.measures import best_lag, error_norms, high_frequency_share, window_extremes
@@ -57,10 +58,7 @@ def synthetic(t, scale=1.0, shift=0.0):
 
 def make_solver(name, scale, shift):
     class Synthetic(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
+        settings = SettingTable.from_defaults({"resolution": 0.01}, {"resolution": "unused"})
 
         def run(self, case, settings, run_dir, progress):
             t = run_dir.sampler.times
@@ -209,10 +207,7 @@ def test_a_planted_experiment_gives_exact_impulse_rise_time_sprague_geers_and_ti
     scale, shift = 1.3, 0.006  # the solver: every pulse 30 % higher and 6 ms late
 
     class Planted(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
+        settings = SettingTable.from_defaults({"resolution": 0.01}, {"resolution": "unused"})
 
         def run(self, case, settings, run_dir, progress):
             times = run_dir.sampler.times

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.compare.convergence import (DIVERGENT, MONOTONIC, OSCILLATORY, OSCILLATORY_DIVERGENT, check_resolutions,
                                            find_studies, grid_convergence, numerical_uncertainty,
                                            run_convergence_study)
@@ -78,10 +79,7 @@ def _peak_scale(h: float) -> float:
 
 def test_the_study_runs_three_grids_reuses_them_and_finds_the_planted_order(monkeypatch, tmp_path):
     class Grid(Solver):
-        settings_help = {"resolution": "spacing"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
+        settings = SettingTable.from_defaults({"resolution": 0.02}, {"resolution": "spacing"})
 
         def run(self, case, settings, run_dir, progress):
             t = run_dir.sampler.times
@@ -143,10 +141,7 @@ def test_a_case_without_impacts_studies_its_free_sloshing_period(monkeypatch, tm
         return base_period * (1.0 + 30.0 * h ** 2)
 
     class Sloshing(Solver):
-        settings_help = {"resolution": "spacing"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
+        settings = SettingTable.from_defaults({"resolution": 0.02}, {"resolution": "spacing"})
 
         def run(self, case, settings, run_dir, progress):
             t = run_dir.sampler.times

@@ -244,7 +244,7 @@ def test_settings_are_checked():
     with pytest.raises(InputError, match="resolution"):
         FoamMesh.for_case(case, 0.5)  # fewer than 4 cells across
     s = solver.resolve_settings(case, {})
-    assert set(solver.settings_help) == set(solver.default_settings(case))
+    assert all(d.help for d in solver.settings) and set(solver.settings.names()) == set(s) - {"template_sha256"}
     assert s["resolution"] == 0.005 and solver.resolve_settings(case, {}, "quick")["resolution"] == 0.01
     assert len(s["template_sha256"]) == 64
     assert [label for label, _ in solver.bench_settings(case)] == ["serial", "parallel"]

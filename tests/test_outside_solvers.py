@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from workbench.solvers.settings import SettingTable
 from workbench.commands.cli import main
 from workbench.errors import InputError, RunFailed
 from workbench.execution.runner import run_case
@@ -322,14 +323,14 @@ def test_a_plugin_is_in_the_table_with_its_origin_and_a_broken_one_is_one_line(p
                                            "broken = fake_plugin_missing_module:Nothing\n")
     (site / "fake_plugin_solver.py").write_text(textwrap.dedent("""
         from workbench.solvers.base import Solver, SolverResult
+        from workbench.solvers.settings import SettingTable
 
         class FlatLine(Solver):
             name = "flatline"
             description = "a plugin solver that writes the hydrostatic pressure"
             plan_order = None
 
-            def default_settings(self, case, profile="default"):
-                return {"level": 0.12}
+            settings = SettingTable.from_defaults({"level": 0.12})
 
             def run(self, case, settings, run_dir, progress):
                 g = case.fluid.density * case.gravity

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.compare.case_compare import compare_case
 from workbench.compare.register_scores import compare_samples, ensemble_spread, percentile_in, score_peak
 from workbench.errors import InputError
@@ -209,10 +210,7 @@ def _planted_solver(heights, spike_offset: float):
     """A solver whose pulses peak ``spike_offset`` s after a sample time: the sample misses the top."""
 
     class Planted(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
+        settings = SettingTable.from_defaults({"resolution": 0.01}, {"resolution": "unused"})
 
         def run(self, case, settings, run_dir, progress):
             t = np.sort(np.concatenate([run_dir.sampler.times, np.array(IMPACT_TIMES) + spike_offset]))

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.model.case import load_case
 from workbench.report import build_report
 from workbench.rundir.snapshots import write_surface
@@ -72,10 +73,7 @@ def _write_fields(run_dir, case, t, kind):
 
 def _solver(name, scale, shift, kind):
     class Synthetic(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
+        settings = SettingTable.from_defaults({"resolution": 0.02}, {"resolution": "unused"})
 
         def run(self, case, settings, run_dir, progress):
             t = run_dir.sampler.times

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.model.case import load_case
 from workbench.errors import SolverFailure, WorkbenchError
 from workbench.rundir.directory import ProbeSampler, find_runs, is_complete, load_run, run_key
@@ -37,10 +38,7 @@ class FakeSolver(Solver):
     """Constant pressure; fails after `fail_at` seconds when asked to."""
 
     name = "fake"
-    settings_help = {"fail_at": "time to fail at (negative: never)", "resolution": "unused"}
-
-    def default_settings(self, case, profile="default"):
-        return {"fail_at": -1.0, "resolution": 0.01}
+    settings = SettingTable.from_defaults({"fail_at": -1.0, "resolution": 0.01}, {"fail_at": "time to fail at (negative: never)", "resolution": "unused"})
 
     def run(self, case, settings, run_dir, progress):
         t, step = 0.0, 0

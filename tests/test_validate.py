@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 import workbench.execution.runner as runner
+from workbench.solvers.settings import SettingTable
 from workbench.commands import validate as validate_mod
 from workbench.errors import SolverFailure
 from workbench.execution.costs import expected_wall_time, load_costs, record_costs
@@ -75,10 +76,7 @@ def test_a_wrong_answer_is_a_red_row(tmp_path):
 
 class FailingSolver(Solver):
     name = "failing"
-    settings_help = {"resolution": "unused"}
-
-    def default_settings(self, case, profile="default"):
-        return {"resolution": 0.05}
+    settings = SettingTable.from_defaults({"resolution": 0.05}, {"resolution": "unused"})
 
     def run(self, case, settings, run_dir, progress):
         run_dir.sampler.push(0.0, [0.0] * len(case.probes))

@@ -82,6 +82,30 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_settings(args) -> int:
+    from .settings import settings_listing, write_docs_tables
+
+    if args.write_docs:
+        for path in args.write_docs:
+            names = write_docs_tables(Path(path))
+            print(f"{path}: settings tables of {', '.join(names)} written from the code")
+        return 0
+    if args.solver is None:
+        raise InputError(None, "SOLVER", "no solver named", "a solver name (workbench doctor lists them)")
+    if args.markdown:
+        from workbench.solvers.registry import get_solver
+
+        print(get_solver(args.solver).settings.markdown())
+        return 0
+    case = None
+    if args.case:
+        from workbench.model.case import load_case
+
+        case = load_case(args.case)
+    print(settings_listing(args.solver, case, args.profile))
+    return 0
+
+
 def cmd_runs(args) -> int:
     from workbench.rundir.directory import default_runs_root, find_runs
 
@@ -300,11 +324,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--resolution", type=float,
                    help="particle spacing / cell size in m (default: the solver's default for the profile)")
     s.add_argument("--profile", choices=PROFILES, default="default", help="settings profile (quick = coarse)")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one solver setting (repeatable)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override one solver setting (repeatable; `workbench settings SOLVER` lists them)")
     s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
     s.add_argument("--force", action="store_true", help="run again even if a complete run with this key exists")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("settings", help="list a solver's settings: type, default, allowed values, unit, help")
+    s.add_argument("solver", nargs="?", help="solver name (workbench doctor lists them)")
+    s.add_argument("--case", help="show the defaults resolved for this case (built-in name or .toml path)")
+    s.add_argument("--profile", choices=PROFILES, default="default", help="settings profile of the defaults shown")
+    s.add_argument("--markdown", action="store_true", help="the table as Markdown (as in the docs)")
+    s.add_argument("--write-docs", nargs="+", metavar="FILE",
+                   help="rewrite the settings tables of these docs (between <!-- settings: NAME --> and "
+                        "<!-- /settings -->) from the code")
+    s.set_defaults(func=cmd_settings)
 
     s = sub.add_parser(
         "import", help="turn results computed elsewhere (probes.csv, surfaces) into a run directory",

@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from workbench.model.case import Case
-from workbench.rundir.directory import RunRecord, find_runs
+from workbench.rundir.directory import RunRecord, find_runs, format_resolution
 from workbench.solvers.registry import reference_order, report_rank
 from workbench.signals.impact_measures import ImpactMeasures, sprague_geers
 from workbench.signals.measures import best_lag, error_norms, high_frequency_share, resample
@@ -118,7 +118,7 @@ def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: b
             if member_index(rec):
                 members.setdefault(rec.solver, rec)
             else:
-                (found if has_profile_settings(rec, case) else overridden).setdefault(rec.solver, rec)
+                (found if rec.uses_profile_settings else overridden).setdefault(rec.solver, rec)
         elif include_incomplete and rec.status == "failed" and _has_samples(rec):
             best = partial.get(rec.solver)
             if best is None or _reached(rec) > _reached(best):  # newest first: ties keep the newer
@@ -126,21 +126,6 @@ def latest_runs(case: Case, runs_root: Path | None = None, include_incomplete: b
     for solver, rec in list(overridden.items()) + list(members.items()) + list(partial.items()):
         found.setdefault(solver, rec)
     return {s: found[s] for s in sorted(found, key=report_rank)}
-
-
-def has_profile_settings(rec: RunRecord, case: Case) -> bool:
-    """Whether a run used its solver's default settings of its profile (no overrides); True when
-    the solver is unknown here."""
-    import json
-
-    from workbench.solvers.registry import get_solver
-
-    try:
-        defaults = get_solver(rec.solver).resolve_settings(case, {}, rec.meta.get("profile", "default"))
-    except Exception:  # an unknown or unusable solver: nothing to tell the runs apart by
-        return True
-    return json.dumps(rec.meta.get("settings"), sort_keys=True) == json.dumps(json.loads(json.dumps(defaults)),
-                                                                            sort_keys=True)
 
 
 def _reached(rec: RunRecord) -> float:
@@ -269,8 +254,8 @@ class CaseComparison:
         if not pc.reference_kind.startswith("solver:"):
             return pc.reference_kind
         name = pc.reference_kind.split(":", 1)[1]
-        res = self.runs[name].meta.get("resolution") if name in self.runs else None
-        return f"{name}@{res:.6g}" if isinstance(res, (int, float)) else name
+        res = self.runs[name].resolution if name in self.runs else None
+        return f"{name}@{format_resolution(res)}" if res is not None else name
 
     def to_json(self) -> dict[str, Any]:
         exp = self.experiment
@@ -285,7 +270,7 @@ class CaseComparison:
                                      "spacings": d.get("spacings"), "summary": d.get("summary")}
                                     for d in self.studies],
             "ensembles": {s: paths for s, paths in self.members.items() if len(paths) > 1},
-            "runs": {s: {"run_dir": str(r.path), "status": run_status(r), "resolution": r.meta.get("resolution"),
+            "runs": {s: {"run_dir": str(r.path), "status": run_status(r), "resolution": r.resolution,
                          "counts": r.meta.get("counts"), "steps": r.meta.get("steps"),
                          "wall_time_s": r.meta.get("wall_time_s"), "git_commit": r.meta.get("git_commit"),
                          "settings": r.meta.get("settings"),

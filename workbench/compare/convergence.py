@@ -288,7 +288,7 @@ def check_resolutions(resolutions) -> list[float]:
 
 def analyse(case: Case, solver: str, records: list[RunRecord], profile: str, experiment=None) -> dict[str, Any]:
     """The study's JSON document from three complete runs (fine first)."""
-    hs = [float(r.meta.get("resolution")) for r in records]
+    hs = [r.resolution for r in records]
     quantities = study_quantities(case, solver, records, experiment)
     results = [grid_convergence(q["quantity"], q["unit"], hs, q["values"]) for q in quantities]
     kinds: dict[str, int] = {}

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from workbench.files import atomic_write_csv, records_dir
-from workbench.rundir.directory import RunRecord
+from workbench.rundir.directory import RunRecord, format_resolution
 
 from .locks import RunLock
 
@@ -31,9 +31,6 @@ COLUMNS = ["recorded", "case", "case_hash", "solver", "profile", "resolution", "
 #: figure, said so in the plan)
 SCALING_EXPONENT = 1.5
 
-
-def _resolution_text(value) -> str:
-    return "" if value is None else f"{float(value):.6g}"
 
 
 def load_costs(path: Path = COSTS_FILE) -> pd.DataFrame:
@@ -57,7 +54,7 @@ def record_costs(records: list[RunRecord], path: Path = COSTS_FILE) -> None:
             continue
         rows.append({"recorded": now, "case": m["case"]["name"], "case_hash": m["case"]["content_hash"],
                      "solver": rec.solver, "profile": m.get("profile", "default"),
-                     "resolution": _resolution_text(m.get("resolution")), "elements": m.get("elements") or "",
+                     "resolution": format_resolution(rec.requested_resolution), "elements": m.get("elements") or "",
                      "end_time": (m.get("case") or {}).get("end_time") or "", "wall_time_s": m.get("wall_time_s"),
                      "steps": m.get("steps"), "threads": m.get("threads") or "", "host": m.get("host") or platform.node(),
                      "git_commit": m.get("git_commit") or ""})
@@ -87,7 +84,7 @@ def expected_wall_time(costs: pd.DataFrame, case_name: str, case_hash: str, solv
     if costs.empty:
         return None, "no recorded run"
     same = costs[(costs["solver"] == solver) & (costs["profile"] == profile)]
-    exact = same[(same["case_hash"] == case_hash) & (same["resolution"] == _resolution_text(resolution))]
+    exact = same[(same["case_hash"] == case_hash) & (same["resolution"] == format_resolution(resolution))]
     if len(exact):
         row = exact.iloc[-1]
         return float(row["wall_time_s"]), f"recorded {str(row['recorded'])[:10]} on {row['host']}"

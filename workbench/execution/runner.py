@@ -94,6 +94,12 @@ def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = No
     solver = get_solver(solver_name)
     solver.check_case(case)
     settings = solver.resolve_settings(case, overrides, profile)
+    # meta.json's "overrides": what the overrides changed from the profile's defaults, typed as the
+    # settings hold them (the key follows the settings, so an override equal to its default is the
+    # profile's own run and is recorded as none)
+    defaults = solver.default_settings(case, profile)
+    asked = {key: settings[key] for key in (overrides or {})
+             if key in settings and (key not in defaults or settings[key] != defaults[key])}
     final = run_directory_for(case, solver, settings, runs_root)
     if not force and is_complete(final):
         return RunOutcome(RunRecord(final), reused=True)
@@ -111,10 +117,10 @@ def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = No
         # completed by another process since our first look (while we waited, or just before)
         if is_complete(final) and (not force or _finished_stamp(final) != before):
             return RunOutcome(RunRecord(final), reused=True)
-        return _build(case, solver, settings, final, profile, show_progress, observer, lock)
+        return _build(case, solver, settings, asked, final, profile, show_progress, observer, lock)
 
 
-def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str, show_progress: bool,
+def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path, profile: str, show_progress: bool,
            observer: Callable[[Progress], None] | None, lock: RunLock) -> RunOutcome:
     """Build the run in its staging folder (the caller holds the run's lock) and move it into place."""
     threads = thread_count() if solver.uses_threads else None  # before anything is written
@@ -135,9 +141,11 @@ def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str
         "solver": solver.name,
         "variant": solver.variant,
         "solver_version": solver.version,
+        "overrides": asked,
         "settings": settings,
         "profile": profile,
         "run_key": final.name.split("-")[-1],
+        "resolution_requested": settings.get("resolution"),
         "resolution": settings.get("resolution"),
         "elements": solver.element_count(case, settings),
         "element_name": solver.element_name,

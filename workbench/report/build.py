@@ -29,7 +29,7 @@ from workbench.compare.case_compare import CaseComparison, compare_case, run_sta
 from .history import TRACKED, compare_with_baseline, load_history, record_history, write_baseline  # noqa: E402
 from workbench.model.motion import TankMotion  # noqa: E402
 from workbench.files import atomic_write_json, atomic_write_text  # noqa: E402
-from workbench.rundir.directory import format_counts, git_commit  # noqa: E402
+from workbench.rundir.directory import format_counts, format_resolution, git_commit  # noqa: E402
 from workbench.solvers.registry import report_rank  # noqa: E402
 from . import figures  # noqa: E402
 
@@ -115,7 +115,7 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
         "experiment": None if exp is None else f"{exp.citation} ({exp.folder})",
         "experiment_note": case.experiment.note,
         "runs": [{"solver": f"{s} (imported)" if r.meta.get("imported") else s,  # workbench import: marked
-                  "status": run_status(r), "resolution": _fmt(r.meta.get("resolution"), 4),
+                  "status": run_status(r), "resolution": format_resolution(r.resolution) or "-",
                   "counts": format_counts(r.meta.get("counts")),
                   "steps": r.meta.get("steps"), "wall": r.meta.get("wall_time_s"),
                   "hf": _fmt(cmp.pooled_hf.get(s)),

@@ -30,7 +30,7 @@ from typing import Any
 import pandas as pd
 
 from workbench.files import atomic_write_csv, atomic_write_json, records_dir
-from workbench.rundir.directory import git_commit
+from workbench.rundir.directory import format_resolution, git_commit
 
 HISTORY_DIR = records_dir() / "history"
 BASELINE_DIR = records_dir() / "baselines"
@@ -51,10 +51,6 @@ TRACKED = {
 VERIFICATION_BASELINE = "verification.json"
 
 
-def _resolution_text(value) -> str:
-    return "" if value is None or value == "" else f"{float(value):.6g}"
-
-
 def metric_rows(metrics: dict[str, Any]) -> list[dict[str, Any]]:
     """Flatten one case's metrics.json into (case, probe, solver, metric, value) rows with their keys.
 
@@ -73,7 +69,7 @@ def metric_rows(metrics: dict[str, Any]) -> list[dict[str, Any]]:
                 if value is not None:
                     rows.append({"case": metrics["case"], "probe": probe, "solver": solver, "metric": metric,
                                  "value": float(value), "profile": profile,
-                                 "resolution": _resolution_text(run.get("resolution")),
+                                 "resolution": format_resolution(run.get("resolution")),
                                  "reference": pm.get("reference_identity") or pm.get("reference", "")})
     return rows
 

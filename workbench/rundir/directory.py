@@ -8,8 +8,13 @@ A run directory holds
   interval (t_{k-1}, t_k] as the solver computed it (every time step, endpoints included), so a
   spike that falls between two sample times is not lost: what an impact peak is measured on
   (docs/experiment.md, "What a probe measures");
-- ``meta.json``: case, solver, variant, every setting, resolution, counts, steps, wall time,
-  status (``running`` | ``complete`` | ``failed`` | ``interrupted``), error, package version, git commit;
+- ``meta.json``: the run's recorded contract: case, solver, variant, ``overrides`` (what was asked
+  for: ``--set`` and ``--resolution``), ``settings`` (every setting as resolved: defaults of the
+  profile plus the overrides), ``resolution_requested`` (the spacing asked for, which keys the run)
+  and ``resolution`` (the spacing the run had: a grid rounds it to whole cells), counts, steps, wall
+  time, status (``running`` | ``complete`` | ``failed`` | ``interrupted``), error, package version,
+  git commit. Readers use :class:`RunRecord`'s properties of these fields and never ask the solver
+  again;
 - ``snapshots/``: free surface (and fields) at the case's snapshot times;
 - any further tables a solver records (e.g. ``area.csv``) and logs.
 
@@ -41,6 +46,10 @@ META = "meta.json"
 PROBES = "probes.csv"
 PROBE_MAXIMA = "probe_maxima.csv"
 SNAPSHOTS = "snapshots"
+#: the settings that make a run an ensemble member (workbench/solvers/base.py), not overrides of the profile
+ENSEMBLE_MEMBER = "ensemble_member"
+ENSEMBLE_SEED = "ensemble_seed"
+ENSEMBLE_SETTINGS = frozenset({ENSEMBLE_MEMBER, ENSEMBLE_SEED})
 STATUS_COMPLETE = "complete"
 
 #: per-run tables a solver may record beside probes.csv (written with RunDirectory.write_table,
@@ -263,6 +272,39 @@ class RunRecord:
     def case_name(self) -> str:
         return self.meta.get("case", {}).get("name", "?")
 
+    # ---- the recorded contract of the run (meta.json) -------------------------------------------
+
+    @property
+    def settings(self) -> dict:
+        """Every setting of the run, as resolved."""
+        return dict(self.meta.get("settings") or {})
+
+    @property
+    def overrides(self) -> dict | None:
+        """What was asked for beyond the profile's defaults (``--set``, ``--resolution``); None for a
+        run recorded before meta.json kept them."""
+        value = self.meta.get("overrides")
+        return dict(value) if isinstance(value, dict) else None
+
+    @property
+    def uses_profile_settings(self) -> bool:
+        """Whether the run used its profile's defaults: no override but an ensemble member's own
+        (False when unknown: a run recorded before meta.json kept its overrides)."""
+        asked = self.overrides
+        return asked is not None and not set(asked) - ENSEMBLE_SETTINGS
+
+    @property
+    def resolution(self) -> float | None:
+        """The spacing the run had (m): what the solver built, which may differ from the one asked for."""
+        value = self.meta.get("resolution")
+        return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+    @property
+    def requested_resolution(self) -> float | None:
+        """The spacing asked for (m; the run's key follows it)."""
+        value = self.meta.get("resolution_requested", self.settings.get("resolution"))
+        return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
     def probes(self) -> pd.DataFrame:
         """probes.csv as a DataFrame: column t then one column per probe (gauge Pa)."""
         return pd.read_csv(self.path / PROBES)
@@ -333,6 +375,16 @@ def find_runs(root: str | Path | None = None, case: str | None = None, solver: s
         out.append(rec)
     out.sort(key=lambda r: r.meta.get("finished", ""), reverse=True)
     return out
+
+
+def format_resolution(value) -> str:
+    """A spacing in m as every table, key and record shows it (six significant digits; "" when unknown)."""
+    if value is None or value == "" or isinstance(value, bool):
+        return ""
+    try:
+        return f"{float(value):.6g}"
+    except (TypeError, ValueError):
+        return str(value)
 
 
 def format_counts(counts) -> str:

@@ -8,9 +8,13 @@ A solver reads a :class:`~workbench.model.case.Case` and a dict of settings, and
     ... staging folder created, meta.json written ...
     result = solver.run(case, settings, run_dir, progress)
 
-``resolve_settings`` ends with :meth:`Solver.check_settings`, the one place a solver checks its own
-settings, so a bad ``--set`` is refused before anything is written (one line, exit status 2), and
-then with the size limit every solver states the same way: ``max_elements`` (a class attribute)
+A solver's settings are declared once, in its class attribute ``settings``, a
+:class:`~workbench.solvers.settings.SettingTable` (type, default per profile, bounds or choices, unit,
+help of each). ``resolve_settings`` takes the table's defaults, applies the overrides (named and
+typed by the table), checks each against its bounds or choices, then calls
+:meth:`Solver.check_settings` for what the table cannot say (one setting against another, against
+the tank), so a bad ``--set`` is refused before anything is written (one line, exit status 2), and
+ends with the size limit every solver states the same way: ``max_elements`` (a class attribute)
 against :meth:`Solver.element_count` (cells, particles or modes of this case with these settings).
 A run beyond it is refused with "N cells at resolution R m exceeds this solver's limit of M
 (allowed: resolution >= R_min m for this tank)".
@@ -35,6 +39,8 @@ from typing import Any
 from workbench.model.case import Case
 from workbench.errors import InputError
 from workbench.model.toml_tables import ceil_significant, shown
+from workbench.rundir.directory import ENSEMBLE_MEMBER, ENSEMBLE_SEED
+from workbench.solvers.settings import SettingTable
 
 PROFILES = ("default", "quick")
 
@@ -55,8 +61,8 @@ class Solver:
     #: bump when the numerics change so that old runs are not reused
     version: str = "1"
     description: str = ""
-    #: setting name -> one-line help; every key of default_settings must be documented here
-    settings_help: dict[str, str] = {}
+    #: every setting of this solver, declared once (workbench/solvers/settings.py)
+    settings: SettingTable = SettingTable()
     #: runs numba-parallel loops (the runner sets their thread count: workbench/solvers/threads.py)
     uses_threads: bool = False
 
@@ -92,7 +98,8 @@ class Solver:
         return self.ensemble_perturbation or ""
 
     def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
-        raise NotImplementedError
+        """The declared defaults of every setting for this case and profile."""
+        return self.settings.defaults(case, profile)
 
     def check_case(self, case: Case) -> None:
         """Raise InputError if this solver cannot run the case (called before any file is written)."""
@@ -100,8 +107,9 @@ class Solver:
     def check_settings(self, case: Case, settings: dict[str, Any]) -> None:
         """Raise InputError naming the setting and its allowed values if ``settings`` cannot be run.
 
-        Called by :meth:`resolve_settings`, i.e. before a staging folder exists; names and types are
-        already checked against ``default_settings``. The message's key is ``--set <name>`` (or
+        Called by :meth:`resolve_settings`, i.e. before a staging folder exists, after every setting
+        was checked against its declaration (type, bounds, choices): only what relates settings to
+        each other or to the case is left here. The message's key is ``--set <name>`` (or
         ``--resolution``)."""
 
     def element_count(self, case: Case, settings: dict[str, Any]) -> int:
@@ -125,14 +133,10 @@ class Solver:
         """Defaults for the case and profile, updated by ``overrides`` (checked by name and type)."""
         if profile not in PROFILES:
             raise InputError(None, "--profile", f"unknown profile {profile!r}", " | ".join(PROFILES))
-        settings = dict(self.default_settings(case, profile))
         overrides = dict(overrides or {})
         member = self._ensemble_settings(overrides)
-        for key, value in overrides.items():
-            if key not in settings:
-                raise InputError(None, f"--set {shown(key, 40)}", f"solver {self.name} has no setting {shown(key, 40)}",
-                                 ", ".join(sorted(settings)) or "none")
-            settings[key] = _coerce(self.name, key, value, settings[key])
+        settings = self.settings.apply(self.default_settings(case, profile), overrides, self.name)
+        self.settings.check(settings)
         res = settings.get("resolution")
         if res is not None and not (isinstance(res, (int, float)) and 0 < res < min(case.tank.length, case.tank.height)):
             raise InputError(None, "--resolution", f"{res!r} m is not a usable spacing for this tank",
@@ -188,49 +192,13 @@ class Solver:
 
 
 #: the settings of an ensemble member (absent from the ordinary run's settings)
-MEMBER = "ensemble_member"
-SEED = "ensemble_seed"
+MEMBER = ENSEMBLE_MEMBER
+SEED = ENSEMBLE_SEED
 
 
 def ensemble_member(settings: dict[str, Any]) -> tuple[int, int | None]:
     """(member index, seed) of a run's settings: (0, None) for the ordinary, unperturbed run."""
     return int(settings.get(MEMBER, 0)), (int(settings[SEED]) if SEED in settings else None)
-
-
-def _coerce(solver: str, key: str, value: Any, default: Any) -> Any:
-    """Give an override the type of the default (ints may stand for floats; a default of None takes
-    anything, an override of None nothing: the solver's checks compare the value)."""
-    if default is None:
-        return value
-    where = f"--set {key}"
-    if value is None:
-        kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(type(default), "a value")
-        raise InputError(None, where, "has no value (None)", kind)
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-        raise InputError(None, where, f"must be true or false, got {shown(value)}")
-    if isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            if abs(value) >= 2**63:  # compiled loops and OpenFOAM take 64-bit integers
-                raise InputError(None, where, "is too large an integer", "|value| < 2^63")
-            return value
-        raise InputError(None, where, f"must be an integer, got {shown(value)}")
-    if isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            try:
-                number = float(value)
-            except OverflowError:
-                number = math.inf
-            if not math.isfinite(number):
-                raise InputError(None, where, f"must be a finite number, got {shown(value)}")
-            return number
-        raise InputError(None, where, f"must be a number, got {shown(value)}")
-    if isinstance(default, str):
-        if isinstance(value, str):
-            return value
-        raise InputError(None, where, f"must be a string, got {shown(value)}")
-    return value
 
 
 _HUGE = 10**15

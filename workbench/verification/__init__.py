@@ -24,8 +24,7 @@ __all__ = ["CHECKS", "Check", "Measurement", "verification_tasks", "verification
 def _overrides(check: Check, solver_name: str, case) -> dict[str, Any]:
     from workbench.solvers.registry import get_solver
 
-    defaults = get_solver(solver_name).default_settings(case)
-    return {"resolution": check.spacing} if "resolution" in defaults else {}
+    return {"resolution": check.spacing} if "resolution" in get_solver(solver_name).settings else {}
 
 
 def verification_tasks(solvers: list[str], profile: str) -> list[RunTask]:
@@ -44,7 +43,7 @@ def _row(check: Check, solver: str, status: str, record: RunRecord | None, reaso
                            "status": status, "note": reason, "details": {}}
     if record is not None:
         row["run_dir"] = str(record.path)
-        row["resolution"] = record.meta.get("resolution")
+        row["resolution"] = record.resolution
     if status == "skipped":
         row.update(passed=None, note=reason or "the solver cannot run this case")
         return row
@@ -87,8 +86,8 @@ def rows_from_runs(runs_root: Path | None, profile: str, solvers: list[str] | No
         for solver, record in runs.items():
             if solvers is not None and solver not in solvers:
                 continue
-            resolution = record.meta.get("resolution")
-            if resolution is not None and not math.isclose(float(resolution), check.spacing, rel_tol=0.02):
+            asked = record.requested_resolution
+            if asked is not None and not math.isclose(asked, check.spacing, rel_tol=1e-9):
                 continue  # a run at another spacing is not this check
             rows.append(_row(check, solver, "complete" if record.complete else "failed", record,
                              "" if record.complete else str(record.meta.get("error") or "")))

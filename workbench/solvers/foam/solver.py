@@ -36,7 +36,6 @@ Cost: ~ cells x steps; Case 1 at 5 mm (28 800 cells) needs about 10^4 steps for 
 
 from __future__ import annotations
 
-import math
 import shutil
 import time
 from typing import Any
@@ -48,6 +47,7 @@ from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.snapshots import surface_stem, write_surface
 from workbench.solvers.base import Solver, SolverResult, ensemble_member
+from workbench.solvers.settings import SettingTable, choice, integer, number, positive, resolution, text
 from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
 from workbench.solvers.threads import idle_cores
 from . import readback
@@ -72,23 +72,31 @@ class OpenFOAMSolver(Solver):
     report_order = 40
     reference_rank = 10
     colour = "tab:red"
-    settings_help = {
-        "resolution": "cell size in m (square cells, rounded to fit the tank); default 0.005, quick 0.01",
-        "processes": ("MPI processes for interFoam: 0 = the idle cores at the start (all on a quiet machine), "
-                      "1 = serial (no decomposition)"),
-        "max_courant": "maxCo of the adjustable time step",
-        "max_alpha_courant": "maxAlphaCo (interface Courant number) of the adjustable time step",
-        "max_delta_t": "largest time step in s (default: the case's probe interval)",
-        "n_correctors": "PIMPLE pressure correctors per time step (nCorrectors)",
-        "surface_tension": "water-air surface tension sigma in N/m (0: none, as in the in-house solvers)",
-        "template": "template tree: a name under workbench/solvers/foam/templates/ (sloshing2D) or the path of your own tree",
-        "timeout": "wall-time limit for interFoam in s (0 = none); a run that exceeds it fails",
-        "momentum_convection": ("div(rhoPhi,U): linearUpwind (second order), upwind (first order) or auto = "
-                                "linearUpwind, except upwind on a rotating mesh (frame = lab with a rolling tank)"),
-        "frame": ("where interFoam solves: lab = a mesh moving with the tank, tank = a static mesh with the "
-                  "motion as body forces (tabulatedAccelerationSource), auto = tank for a rotating tank, "
-                  "lab for a translating one (docs/openfoam.md)"),
-    }
+    settings = SettingTable(
+        resolution({"default": 0.005, "quick": 0.01}, "cell size (square cells, rounded to fit the tank)"),
+        integer("processes", {"default": 0, "quick": 1}, "MPI processes for interFoam: 0 = the idle cores at the "
+                "start (all on a quiet machine), 1 = serial (no decomposition)", minimum=0),
+        # the interface Courant number (0.5) and the probe interval then bind: the same answers in
+        # fewer steps (docs/openfoam.md, "Fewer time steps")
+        number("max_courant", 1.0, "maxCo of the adjustable time step", minimum=0.0, maximum=5.0, minimum_open=True),
+        number("max_alpha_courant", 0.5, "maxAlphaCo (interface Courant number) of the adjustable time step",
+               minimum=0.0, maximum=5.0, minimum_open=True),
+        positive("max_delta_t", lambda case, profile: float(case.run.probe_interval), "largest time step", "s",
+                 default_text="the case's probe interval"),
+        integer("n_correctors", 3, "PIMPLE pressure correctors per time step (nCorrectors)", minimum=1, maximum=20),
+        number("surface_tension", 0.0, "water-air surface tension sigma (0: none, as in the in-house solvers)", "N/m",
+               minimum=0.0),
+        text("template", DEFAULT_TEMPLATE, "template tree: a name under workbench/solvers/foam/templates/ "
+             "(sloshing2D) or the path of your own tree"),
+        number("timeout", 0.0, "wall-time limit for interFoam (0 = none); a run that exceeds it fails", "s",
+               minimum=0.0),
+        choice("momentum_convection", "auto", tuple(MOMENTUM_CONVECTION), "div(rhoPhi,U): linearUpwind (second "
+               "order), upwind (first order) or auto = linearUpwind, except upwind on a rotating mesh (frame = lab "
+               "with a rolling tank)"),
+        choice("frame", "auto", FRAMES, "where interFoam solves: lab = a mesh moving with the tank, tank = a static "
+               "mesh with the motion as body forces (tabulatedAccelerationSource), auto = tank for a rotating tank, "
+               "lab for a translating one (docs/openfoam.md)"),
+    )
 
     ensemble_perturbation = (f"the top of the initial water raised by a smooth random function of x (the first "
                              f"{SURFACE_MODES} cosine modes of the tank length, random amplitudes and phases from "
@@ -99,24 +107,6 @@ class OpenFOAMSolver(Solver):
         a = SURFACE_FRACTION * water_height(case)
         return (f"{self.ensemble_perturbation}, i.e. at most {a * 1e3:.3g} mm "
                 f"({a / settings['resolution']:.2%} of a cell)")
-
-    def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
-        quick = profile == "quick"
-        return {
-            "resolution": 0.01 if quick else 0.005,
-            "processes": 1 if quick else 0,
-            # the interface Courant number (0.5) and the probe interval then bind: the same answers
-            # in fewer steps (docs/openfoam.md, "Fewer time steps")
-            "max_courant": 1.0,
-            "max_alpha_courant": 0.5,
-            "max_delta_t": float(case.run.probe_interval),
-            "n_correctors": 3,
-            "surface_tension": 0.0,
-            "template": DEFAULT_TEMPLATE,
-            "timeout": 0.0,
-            "momentum_convection": "auto",
-            "frame": "auto",
-        }
 
     def resolve_settings(self, case: Case, overrides: dict[str, Any] | None = None,
                          profile: str = "default") -> dict[str, Any]:
@@ -129,7 +119,6 @@ class OpenFOAMSolver(Solver):
         require_openfoam()
 
     def check_settings(self, case: Case, settings: dict[str, Any]) -> None:
-        _check_settings(settings)
         FoamMesh.for_case(case, settings["resolution"])  # a cell size the tank can take
 
     #: cells of the one-cell-thick mesh: interFoam holds ~1 kB a cell, so 4 million is ~4 GB
@@ -218,31 +207,6 @@ class OpenFOAMSolver(Solver):
 
 
 # --------------------------------------------------------------------------------------------
-
-
-def _check_settings(s: dict) -> None:
-    def bad(key, problem, allowed):
-        raise InputError(None, f"--set {key}", problem, allowed)
-
-    for key, lo, hi in (("max_courant", 0.0, 5.0), ("max_alpha_courant", 0.0, 5.0)):
-        if not lo < s[key] <= hi:
-            bad(key, f"{s[key]!r} is out of range", f"{lo:g} < {key} <= {hi:g}")
-    if not s["max_delta_t"] > 0:
-        bad("max_delta_t", f"must be > 0, got {s['max_delta_t']!r}", "a positive time step in s")
-    if not (isinstance(s["n_correctors"], int) and 1 <= s["n_correctors"] <= 20):
-        bad("n_correctors", f"{s['n_correctors']!r} is out of range", "an integer 1..20")
-    if not (isinstance(s["processes"], int) and s["processes"] >= 0):
-        bad("processes", f"{s['processes']!r} is not a process count", "0 (the idle cores) or a positive integer")
-    if not s["surface_tension"] >= 0:
-        bad("surface_tension", f"must be >= 0, got {s['surface_tension']!r}", "sigma in N/m, >= 0")
-    if not s["timeout"] >= 0:
-        bad("timeout", f"must be >= 0, got {s['timeout']!r}", "seconds, 0 = no limit")
-    if s["frame"] not in FRAMES:
-        bad("frame", f"unknown frame {s['frame']!r}", " | ".join(FRAMES))
-    if s["momentum_convection"] not in MOMENTUM_CONVECTION:
-        bad("momentum_convection", f"unknown scheme {s['momentum_convection']!r}", " | ".join(MOMENTUM_CONVECTION))
-    if not (isinstance(s["resolution"], float) and s["resolution"] > 0 and math.isfinite(s["resolution"])):
-        bad("resolution", f"must be a positive cell size in m, got {s['resolution']!r}", "e.g. 0.005")
 
 
 def _push_probes(rc: RenderedCase, case: Case, motion: TankMotion, run_dir, quiet: bool = False) -> None:

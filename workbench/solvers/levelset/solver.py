@@ -42,6 +42,7 @@ from workbench.model.motion import TankMotion
 from workbench.rundir.directory import AREA_TABLE
 from workbench.rundir.snapshots import write_surface
 from workbench.solvers.base import Solver, SolverResult, ensemble_member, saturating_count
+from workbench.solvers.settings import SettingTable, choice, flag, integer, number, positive, resolution
 from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
 from .flow import BodyForce, add_forces, advect_velocity, extend_face_velocities, time_step, wet_faces
 from .grid import MacGrid, centre_velocity
@@ -98,74 +99,45 @@ class LevelSetSolver(Solver):
         a = SURFACE_FRACTION * water_height(case)
         return (f"{self.ensemble_perturbation}, i.e. at most {a * 1e3:.3g} mm "
                 f"({a / settings['resolution']:.2%} of a cell)")
-    settings_help = {
-        "resolution": "grid cell size in m (the tank sides are divided into whole cells as close to it as possible)",
-        "cfl": "advective Courant number of the time step (combined with viscous and gravity-wave limits)",
-        "max_dt": "largest time step in s",
-        "gamma1_cells": "inner band half-width gamma1 of Eqs. (17)-(19), in cells",
-        "gamma2_cells": "outer band half-width gamma2 of Eqs. (17)-(19), in cells (> gamma1_cells)",
-        "reinit_steps": "pseudo-time steps of the re-initialization Eq. (23) per physical step (0 = none)",
-        "reinit_cfl": "pseudo-time step of Eq. (23) as a fraction of the cell size",
-        "reinit_subcell_fix": "Russo & Smereka (2000) sub-cell fix next to the surface in Eq. (23) (keeps the surface in place)",
-        "area_correction": "global | none: after each step shift phi uniformly so that the water area is the initial one (the area added is recorded)",
-        "air_pocket_fill_cells": "air pockets enclosed by water (and walls) of at most this many cells are filled with water (0 = never); a single-phase model cannot hold a trapped bubble up, its collapse at p = 0 gives spurious jets",
-        "theta_min": "smallest sub-cell surface fraction theta in the ghost-fluid Poisson matrix",
-        "pressure_rtol": "relative residual tolerance of the pressure CG",
-        "amg_rebuild_after": "rebuild the AMG hierarchy when the CG iterations beyond the count right after the last rebuild add up to this",
-    }
-
-    # ---- settings -------------------------------------------------------------------------------
-
-    def default_settings(self, case: Case, profile: str = "default") -> dict:
-        longest = max(case.tank.length, case.tank.height)
-        quick = profile == "quick"
-        return {
-            # 240 cells along the longer tank side by default (5 mm in a 1.2 m tank), 60 for quick
-            "resolution": round(longest / (60 if quick else 240), 6),
-            "cfl": 0.5,
-            "max_dt": 0.01,
-            "gamma1_cells": 3.0,
-            "gamma2_cells": 6.0,
-            "reinit_steps": 1 if quick else 2,
-            "reinit_cfl": 0.5,
-            "reinit_subcell_fix": True,
-            "area_correction": "global",
-            "air_pocket_fill_cells": 4,
-            "theta_min": 1e-3,
-            "pressure_rtol": 1e-8,
-            "amg_rebuild_after": 20,
-        }
+    settings = SettingTable(
+        # 240 cells along the longer tank side by default (5 mm in a 1.2 m tank), 60 for quick
+        resolution(lambda case, profile: round(max(case.tank.length, case.tank.height)
+                                               / (60 if profile == "quick" else 240), 6),
+                   "grid cell size (the tank sides are divided into whole cells as close to it as possible)",
+                   default_text="the longer tank side / 240 (quick / 60)"),
+        number("cfl", 0.5, "advective Courant number of the time step (combined with viscous and gravity-wave "
+               "limits)", minimum=0.0, maximum=1.0, minimum_open=True),
+        positive("max_dt", 0.01, "largest time step", "s"),
+        positive("gamma1_cells", 3.0, "inner band half-width gamma1 of Eqs. (17)-(19) (< gamma2_cells)", "cells"),
+        number("gamma2_cells", 6.0, "outer band half-width gamma2 of Eqs. (17)-(19)", "cells", minimum=2.0,
+               maximum=20.0),
+        integer("reinit_steps", {"default": 2, "quick": 1},
+                "pseudo-time steps of the re-initialization Eq. (23) per physical step (0 = none)", minimum=0),
+        number("reinit_cfl", 0.5, "pseudo-time step of Eq. (23) as a fraction of the cell size", minimum=0.0,
+               maximum=0.7, minimum_open=True),
+        flag("reinit_subcell_fix", True, "Russo & Smereka (2000) sub-cell fix next to the surface in Eq. (23) "
+             "(keeps the surface in place)"),
+        choice("area_correction", "global", AREA_CORRECTIONS, "global: after each step shift phi uniformly so that "
+               "the water area is the initial one (the area added is recorded); none: no correction"),
+        integer("air_pocket_fill_cells", 4, "air pockets enclosed by water (and walls) of at most this many cells "
+                "are filled with water (0 = never); a single-phase model cannot hold a trapped bubble up, its "
+                "collapse at p = 0 gives spurious jets", "cells", minimum=0),
+        number("theta_min", 1e-3, "smallest sub-cell surface fraction theta in the ghost-fluid Poisson matrix",
+               minimum=0.0, maximum=0.5, minimum_open=True, maximum_open=True),
+        number("pressure_rtol", 1e-8, "relative residual tolerance of the pressure CG", minimum=0.0, maximum=1e-2,
+               minimum_open=True, maximum_open=True),
+        integer("amg_rebuild_after", 20, "rebuild the AMG hierarchy when the CG iterations beyond the count right "
+                "after the last rebuild add up to this", minimum=0),
+    )
 
     def check_settings(self, case: Case, s: dict) -> None:
-        def bad(key, problem, allowed):
-            raise InputError(None, f"--set {key}", problem, allowed)
-
         shortest = min(case.tank.length, case.tank.height)
-        if not s["resolution"] > 0 or s["resolution"] > shortest / 8:
-            bad("resolution", f"{s['resolution']!r} m", f"0 < resolution <= {shortest / 8:g} m (8 cells across the tank)")
-        if not 0 < s["cfl"] <= 1.0:
-            bad("cfl", f"{s['cfl']!r}", "0 < cfl <= 1")
-        if not s["max_dt"] > 0:
-            bad("max_dt", f"{s['max_dt']!r}", "a positive time step in s")
-        if not 0 < s["gamma1_cells"] < s["gamma2_cells"]:
-            bad("gamma1_cells", f"gamma1 {s['gamma1_cells']!r}, gamma2 {s['gamma2_cells']!r}",
-                "0 < gamma1_cells < gamma2_cells")
-        if s["gamma2_cells"] < 2 or s["gamma2_cells"] > 20:
-            bad("gamma2_cells", f"{s['gamma2_cells']!r}", "2 <= gamma2_cells <= 20")
-        if s["reinit_steps"] < 0:
-            bad("reinit_steps", f"{s['reinit_steps']!r}", "an integer >= 0")
-        if not 0 < s["reinit_cfl"] <= 0.7:
-            bad("reinit_cfl", f"{s['reinit_cfl']!r}", "0 < reinit_cfl <= 0.7")
-        if s["area_correction"] not in AREA_CORRECTIONS:
-            bad("area_correction", f"unknown value {s['area_correction']!r}", " | ".join(AREA_CORRECTIONS))
-        if s["air_pocket_fill_cells"] < 0:
-            bad("air_pocket_fill_cells", f"{s['air_pocket_fill_cells']!r}", "an integer >= 0")
-        if not 0 < s["theta_min"] < 0.5:
-            bad("theta_min", f"{s['theta_min']!r}", "0 < theta_min < 0.5")
-        if not 0 < s["pressure_rtol"] < 1e-2:
-            bad("pressure_rtol", f"{s['pressure_rtol']!r}", "0 < pressure_rtol < 0.01")
-        if s["amg_rebuild_after"] < 0:
-            bad("amg_rebuild_after", f"{s['amg_rebuild_after']!r}", "an integer >= 0")
+        if s["resolution"] > shortest / 8:
+            raise InputError(None, "--set resolution", f"{s['resolution']!r} m",
+                             f"0 < resolution <= {shortest / 8:g} m (8 cells across the tank)")
+        if not s["gamma1_cells"] < s["gamma2_cells"]:
+            raise InputError(None, "--set gamma1_cells", f"gamma1 {s['gamma1_cells']!r}, gamma2 {s['gamma2_cells']!r}",
+                             "0 < gamma1_cells < gamma2_cells")
 
     #: cells: ~370 bytes a cell measured (1.8 million cells 1 GB, 7.4 million 2.9 GB), so memory is
     #: not what binds; time is (a step of 7.4 million cells takes seconds, a 10 s sloshing run ~10^4 steps

@@ -36,6 +36,7 @@ from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.snapshots import write_surface
 from workbench.model.theory import natural_frequencies, wavenumbers
+from workbench.solvers.settings import SettingTable, integer, number
 from workbench.solvers.base import Solver, SolverResult
 
 
@@ -142,32 +143,18 @@ class LinearSolver(Solver):
     reference_rank = 50
     colour = "tab:gray"
     line_style = ":"
-    settings_help = {
-        "n_modes": "number of cosine modes kept",
-        "damping_ratio": "modal damping ratio zeta (0 = inviscid)",
-        "rtol": "relative tolerance of the DOP853 time integration",
-        "surface_points": "points along each free-surface snapshot",
-    }
-
-    def default_settings(self, case: Case, profile: str = "default") -> dict:
-        return {"n_modes": 32, "damping_ratio": 0.0, "rtol": 1e-9, "surface_points": 241}
+    settings = SettingTable(
+        integer("n_modes", 32, "number of cosine modes kept", minimum=1),
+        number("damping_ratio", 0.0, "modal damping ratio zeta (0 = inviscid)", minimum=0.0),
+        number("rtol", 1e-9, "relative tolerance of the DOP853 time integration", minimum=0.0, maximum=1.0,
+               minimum_open=True, maximum_open=True),
+        integer("surface_points", 241, "points along each free-surface snapshot", minimum=2),
+    )
 
     def check_case(self, case: Case) -> None:
         if case.water.depth is None:
             raise InputError(case.path, "water", "the linear solver needs a full-width layer",
                              "water.depth (not [[water.box]])")
-
-    def check_settings(self, case: Case, settings: dict) -> None:
-        if settings["n_modes"] < 1:
-            raise InputError(None, "--set n_modes", f"must be >= 1, got {settings['n_modes']}", "an integer >= 1")
-        if not settings["damping_ratio"] >= 0:
-            raise InputError(None, "--set damping_ratio", f"must be >= 0, got {settings['damping_ratio']}",
-                             "a damping ratio >= 0")
-        if not 0 < settings["rtol"] < 1:
-            raise InputError(None, "--set rtol", f"must be in (0, 1), got {settings['rtol']}", "0 < rtol < 1")
-        if settings["surface_points"] < 2:
-            raise InputError(None, "--set surface_points", f"must be >= 2, got {settings['surface_points']}",
-                             "an integer >= 2")
 
     #: 4096 modes run case1's 10 s in 22 s and 0.4 GB (the default is 32); beyond ~1000 the shortest
     #: wavelength, 2 L / n, is below the capillary scale of a model tank anyway

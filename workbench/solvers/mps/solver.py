@@ -10,87 +10,109 @@ from workbench.model.case import Case
 from workbench.errors import InputError
 from workbench.solvers.perturbation import POSITION_FRACTION
 from workbench.solvers.base import Solver, SolverResult
+from workbench.solvers.settings import SettingTable, choice, flag, fraction, integer, number, positive, resolution
 from .scheme import COMPONENT_CHOICES, ENHANCED, PRESENT, TRADITIONAL, WATER_COMPRESSIBILITY, Scheme
 
 #: default spacing (m) and the largest particle count a default/quick run aims at
 DEFAULT_SPACING = {"default": 0.006, "quick": 0.012}
 MAX_FLUID_PARTICLES = {"default": 40_000, "quick": 3_000}
 
-SETTINGS_HELP = {
-    "resolution": "particle spacing l0 (m); default 0.006 (quick 0.012), coarser if the water would need "
-                  "more than 40 000 (quick 3 000) particles",
-    "kernel": "weight function: nonsingular = Eq. (6), koshizuka = Eq. (5)",
-    "gradient": "pressure gradient: conservative = Eq. (4), difference = Eq. (3), corrected = (p_j - p_i) with "
-                "Khayyer & Gotoh's (2011) correction matrix (mps-enhanced)",
-    "gradient_reference": "reference pressure of the gradient: self = as printed (Eq. (3): phi_j - phi_i, "
-                          "Eq. (4): phi_j + phi_i), min = relative to the neighbourhood minimum p_hat "
-                          "(Eq. (3): phi_j - p_hat, Koshizuka & Oka; Eq. (4): phi_j + phi_i - 2 p_hat)",
-    "ppe_source": "PPE source: mixed = Eq. (11), density = Eq. (10), hs_ecs = Khayyer & Gotoh's HS (2009) + "
-                  "ECS (2011) (mps-enhanced)",
-    "surface_detection": "free surface: asymmetry = Eqs. (13)-(14), density = Eq. (12)",
-    "re_number_density": "radius re of number density, gradient, divergence, surface vector (x l0)",
-    "re_laplacian": "radius re of the Laplacian (Eq. (8) or HL): viscosity and PPE (x l0)",
-    "laplacian": "Laplacian of the PPE and the viscous term: eq8 = Eq. (8), hl = Khayyer & Gotoh's (2010) "
-                 "higher-order Laplacian, weight d2W/dr2 + (1/r) dW/dr (mps-enhanced)",
-    "gamma": "blending parameter gamma of the mixed source Eq. (11)",
-    "density_source_relaxation": "factor on the density source of Eq. (10) (default 1 = as printed; some MPS codes "
-                                 "use ~0.2 to damp the 1 / dt^2 source, which also hides its noise: see docs/mps.md)",
-    "beta": "Eq. (12): surface where n* < beta n0",
-    "alpha": "Eq. (14): surface where |F| > alpha |F|0",
-    "surface_n_low": "Eq. (14) judged only for n >= surface_n_low n0 (below: always surface)",
-    "surface_n_high": "Eq. (14) judged only for n <= surface_n_high n0 (above: never surface)",
-    "courant": "time step dt = courant l0 / max|u| (capped by dt_max)",
-    "acceleration_number": "also dt <= acceleration_number sqrt(l0 / a), a = the largest pressure acceleration "
-                           "of the previous step (0 = off)",
-    "dt_max": "largest time step (s)",
-    "dt_min": "the run fails when the time step would drop below this (s)",
-    "ppe_tolerance": "relative residual ||b - A p|| / ||b|| of the pressure solve",
-    "ppe_max_iterations": "CG iterations before a pressure solve counts as not converged",
-    "amg_method": "multigrid preconditioner: rs = classical Ruge-Stueben, sa = smoothed aggregation",
-    "amg_rebuild_every": "renew the multigrid set-up (its coarse levels) at least every this many steps",
-    "amg_rebuild_iterations": "renew it at once when a solve took more CG iterations than this",
-    "amg_rebuild_excess": "renew it when the CG iterations since the set-up exceed those of its first solve by "
-                          "this many in total (a set-up costs about 40 iterations)",
-    "compressibility": "quasi-compressibility kappa (1/Pa): the PPE is -<lap p> + rho kappa / dt^2 (p - p_previous) = b "
-                       "(sound speed 1 / sqrt(rho kappa); also keeps A regular in a full tank)",
-    "clip_negative_pressure": "set negative pressures to zero after each solve",
-    "collision": "apply the particle collision model",
-    "collision_distance": "pairs closer than this (x l0) and still approaching collide",
-    "collision_restitution": "restitution coefficient e of the collision model",
-    "dummy_pressure": "extrapolated = dummy particles enter the pressure gradient with their wall particle's "
-                      "pressure extrapolated hydrostatically; none = they are left out of the gradient",
-    "smooth_walls": "wall and dummy particles enter the pressure gradient with their wall-normal component only "
-                    "(flat, free-slip walls; false = the full lattice terms, a corrugated wall under Eq. (4)); "
-                    "Eqs. (3)-(4) only",
-    "probe_radius": "probe pressure = mean over wall particles within this distance (x l0) of the probe",
-    "wall_layers": "layers of wall particles (pressure solved)",
-    "dummy_layers": "layers of dummy particles behind the walls (number density only)",
-    "neighbour_skin": "Verlet skin (x l0): lists are rebuilt when a particle moved half of it",
-}
-
-#: settings of the enhanced scheme's own components (mps-enhanced only)
-ENHANCED_SETTINGS_HELP = {
-    "stabiliser": "particle stabiliser after the pressure correction: shifting = Lind et al. (2012) shifting "
-                  "with the free-surface normal part removed (Khayyer et al. 2017), none = off",
-    "shifting_coefficient": "A of the shifting dr = -A l0 max(|u|, U) dt <grad C> (0 = off)",
-    "shifting_speed_floor": "U of the shifting as a multiple of sqrt(|g| l0) (0 = the particle speed alone)",
-    "shifting_max_diffusion": "the shifting's diffusion number A max(|u|, U) dt / l0 is capped at this (explicit "
-                              "stability of the position diffusion)",
-    "error_compensation": "add Khayyer & Gotoh's (2011) error-compensating terms ECS to the HS source",
-    "walls_above_water_dry": "a wall particle whose fluid neighbours within re are all surface particles has p = 0 "
-                             "(it stands above the water line)",
-    "ppe_air_neighbours": "the part of a full tank's Laplacian stencil that no particle occupies (air) enters the PPE "
-                          "as neighbours at p = 0 (false: left out, Eq. (8) as printed)",
-    "correction_min_eigenvalue": "corrected gradient: the correction matrix is the identity where the smaller "
-                                 "eigenvalue of its inverse is below this (1 on a full lattice, 1/2 at a flat "
-                                 "free surface)",
-}
-
-
 def default_resolution(case: Case, profile: str) -> float:
     base = DEFAULT_SPACING.get(profile, DEFAULT_SPACING["default"])
     cap = MAX_FLUID_PARTICLES.get(profile, MAX_FLUID_PARTICLES["default"])
     return round(max(base, math.sqrt(case.water.area / cap)), 6)
+
+
+def mps_settings(scheme: Scheme, gradient_reference: str, compressibility: float) -> SettingTable:
+    """The settings of the paper's two schemes; ``scheme`` and the two arguments are what the variants
+    change (the schemes' components as defaults: any of them can be mixed through ``--set``)."""
+    return SettingTable(
+        resolution(default_resolution, "particle spacing l0",
+                   default_text="0.006 (quick 0.012), coarser if the water would need more than 40 000 "
+                                "(quick 3 000) particles"),
+        choice("kernel", scheme.kernel, COMPONENT_CHOICES["kernel"],
+               "weight function: nonsingular = Eq. (6), koshizuka = Eq. (5)"),
+        choice("gradient", scheme.gradient, COMPONENT_CHOICES["gradient"],
+               "pressure gradient: conservative = Eq. (4), difference = Eq. (3), corrected = (p_j - p_i) with "
+               "Khayyer & Gotoh's (2011) correction matrix (mps-enhanced)"),
+        choice("gradient_reference", gradient_reference, ("self", "min"),
+               "reference pressure of the gradient: self = as printed (Eq. (3): phi_j - phi_i, Eq. (4): phi_j + "
+               "phi_i), min = relative to the neighbourhood minimum p_hat (Eq. (3): phi_j - p_hat, Koshizuka & "
+               "Oka; Eq. (4): phi_j + phi_i - 2 p_hat)"),
+        choice("ppe_source", scheme.source, COMPONENT_CHOICES["ppe_source"],
+               "PPE source: mixed = Eq. (11), density = Eq. (10), hs_ecs = Khayyer & Gotoh's HS (2009) + ECS "
+               "(2011) (mps-enhanced)"),
+        choice("surface_detection", scheme.surface, COMPONENT_CHOICES["surface_detection"],
+               "free surface: asymmetry = Eqs. (13)-(14), density = Eq. (12)"),
+        positive("re_number_density", 2.1, "radius re of number density, gradient, divergence, surface vector", "l0"),
+        positive("re_laplacian", 4.0, "radius re of the Laplacian (Eq. (8) or HL): viscosity and PPE", "l0"),
+        choice("laplacian", scheme.laplacian, COMPONENT_CHOICES["laplacian"],
+               "Laplacian of the PPE and the viscous term: eq8 = Eq. (8), hl = Khayyer & Gotoh's (2010) "
+               "higher-order Laplacian, weight d2W/dr2 + (1/r) dW/dr (mps-enhanced)"),
+        fraction("gamma", 0.01, "blending parameter gamma of the mixed source Eq. (11)"),
+        fraction("density_source_relaxation", 1.0,
+                 "factor on the density source of Eq. (10) (1 = as printed; some MPS codes use ~0.2 to damp the "
+                 "1 / dt^2 source, which also hides its noise: see docs/mps.md)"),
+        fraction("beta", 0.97, "Eq. (12): surface where n* < beta n0"),
+        fraction("alpha", 0.9, "Eq. (14): surface where |F| > alpha |F|0"),
+        fraction("surface_n_low", 0.8, "Eq. (14) judged only for n >= surface_n_low n0 (below: always surface)"),
+        fraction("surface_n_high", 0.97, "Eq. (14) judged only for n <= surface_n_high n0 (above: never surface)"),
+        positive("courant", 0.2, "time step dt = courant l0 / max|u| (capped by dt_max)"),
+        number("acceleration_number", 0.25, "also dt <= acceleration_number sqrt(l0 / a), a = the largest "
+               "pressure acceleration of the previous step (0 = off)", minimum=0.0),
+        positive("dt_max", 1.0e-3, "largest time step", "s"),
+        positive("dt_min", 1.0e-7, "the run fails when the time step would drop below this", "s"),
+        positive("ppe_tolerance", 1.0e-8, "relative residual ||b - A p|| / ||b|| of the pressure solve"),
+        integer("ppe_max_iterations", 500, "CG iterations before a pressure solve counts as not converged", minimum=1),
+        choice("amg_method", "rs", ("rs", "sa"),
+               "multigrid preconditioner: rs = classical Ruge-Stueben, sa = smoothed aggregation"),
+        integer("amg_rebuild_every", 1000, "renew the multigrid set-up (its coarse levels) at least every this many "
+                "steps", minimum=1),
+        integer("amg_rebuild_iterations", 20, "renew it at once when a solve took more CG iterations than this",
+                minimum=1),
+        integer("amg_rebuild_excess", 40, "renew it when the CG iterations since the set-up exceed those of its "
+                "first solve by this many in total (a set-up costs about 40 iterations)", minimum=1),
+        number("compressibility", compressibility, "quasi-compressibility kappa: the PPE is -<lap p> + rho kappa / "
+               "dt^2 (p - p_previous) = b (sound speed 1 / sqrt(rho kappa); also keeps A regular in a full tank)",
+               "1/Pa", minimum=0.0),
+        flag("clip_negative_pressure", True, "set negative pressures to zero after each solve"),
+        flag("collision", True, "apply the particle collision model"),
+        positive("collision_distance", 0.8, "pairs closer than this and still approaching collide", "l0"),
+        fraction("collision_restitution", 0.2, "restitution coefficient e of the collision model"),
+        choice("dummy_pressure", "extrapolated", ("extrapolated", "none"),
+               "extrapolated = dummy particles enter the pressure gradient with their wall particle's pressure "
+               "extrapolated hydrostatically; none = they are left out of the gradient"),
+        flag("smooth_walls", True, "wall and dummy particles enter the pressure gradient with their wall-normal "
+             "component only (flat, free-slip walls; false = the full lattice terms, a corrugated wall under Eq. "
+             "(4)); Eqs. (3)-(4) only"),
+        positive("probe_radius", 1.0, "probe pressure = mean over wall particles within this distance of the probe",
+                 "l0"),
+        integer("wall_layers", 1, "layers of wall particles (pressure solved)", minimum=1),
+        integer("dummy_layers", 2, "layers of dummy particles behind the walls (number density only)", minimum=0),
+        positive("neighbour_skin", 0.5, "Verlet skin: lists are rebuilt when a particle moved half of it", "l0"),
+    )
+
+
+#: the enhanced scheme's own settings (mps-enhanced only)
+ENHANCED_SETTINGS = (
+    choice("stabiliser", ENHANCED.stabiliser, COMPONENT_CHOICES["stabiliser"],
+           "particle stabiliser after the pressure correction: shifting = Lind et al. (2012) shifting with the "
+           "free-surface normal part removed (Khayyer et al. 2017), none = off"),
+    number("shifting_coefficient", 5.0, "A of the shifting dr = -A l0 max(|u|, U) dt <grad C> (0 = off)",
+           minimum=0.0),
+    number("shifting_speed_floor", 1.0, "U of the shifting as a multiple of sqrt(|g| l0) (0 = the particle speed "
+           "alone)", minimum=0.0),
+    number("shifting_max_diffusion", 0.2, "the shifting's diffusion number A max(|u|, U) dt / l0 is capped at this "
+           "(explicit stability of the position diffusion)", minimum=0.0, maximum=0.5),
+    flag("error_compensation", True, "add Khayyer & Gotoh's (2011) error-compensating terms ECS to the HS source"),
+    flag("ppe_air_neighbours", True, "the part of a full tank's Laplacian stencil that no particle occupies (air) "
+         "enters the PPE as neighbours at p = 0 (false: left out, Eq. (8) as printed)"),
+    flag("walls_above_water_dry", True, "a wall particle whose fluid neighbours within re are all surface particles "
+         "has p = 0 (it stands above the water line)"),
+    number("correction_min_eigenvalue", 0.2, "corrected gradient: the correction matrix is the identity where the "
+           "smaller eigenvalue of its inverse is below this (1 on a full lattice, 1/2 at a flat free surface)",
+           minimum=0.0, maximum=1.0, minimum_open=True),
+)
 
 
 class MPSSolver(Solver):
@@ -104,43 +126,22 @@ class MPSSolver(Solver):
     colour = "tab:blue"
     description = ("semi-implicit MPS, present scheme of Zhang, Wan & Hino (2014): kernel (6), gradient (4), "
                    "mixed PPE source (11), surface (13)-(14); tank frame")
-    settings_help = SETTINGS_HELP
     scheme: Scheme = PRESENT
     ensemble_perturbation = (f"every fluid particle of the initial lattice moved by a uniform random vector of at "
                              f"most {POSITION_FRACTION:.1%} of the particle spacing in x and in y (from the seed)")
 
     def perturbation(self, case: Case, settings: dict) -> str:
         return f"{self.ensemble_perturbation}, i.e. at most {POSITION_FRACTION * settings['resolution'] * 1e3:.3g} mm"
-    #: Eq. (4) as printed. Its repulsion is proportional to the pressure itself, which gives the
-    #: particle ensemble a shear stiffness of the order of the pressure: the small-amplitude sloshing
-    #: period is 30 % short at 10 mm and 21 % at 6 mm. ``min`` (relative to the neighbourhood
-    #: minimum) removes most of that but leaves a fluid at rest that never settles (docs/mps.md, the
-    #: free-sloshing limitation)
-    gradient_reference = "self"
-    density_source_relaxation = 1.0
-    #: Tanaka & Masunaga's (2010, the paper's ref. [13]) quasi-compressibility kappa (1/Pa), i.e. a
-    #: sound speed 1 / sqrt(rho kappa) = 100 m/s: without it the Eq. (4) + Eq. (11) pressure flips
+    #: Eq. (4) as printed (gradient_reference = self). Its repulsion is proportional to the pressure
+    #: itself, which gives the particle ensemble a shear stiffness of the order of the pressure: the
+    #: small-amplitude sloshing period is 30 % short at 10 mm and 21 % at 6 mm. ``min`` (relative to
+    #: the neighbourhood minimum) removes most of that but leaves a fluid at rest that never settles
+    #: (docs/mps.md, the free-sloshing limitation).
+    #: Tanaka & Masunaga's (2010, the paper's ref. [13]) quasi-compressibility kappa = 1e-7 1/Pa, i.e.
+    #: a sound speed 1 / sqrt(rho kappa) = 100 m/s: without it the Eq. (4) + Eq. (11) pressure flips
     #: between ~0 and several times hydrostatic from one step to the next and the dam break blows up
     #: at l0 <= a/30 (docs/mps.md, "Quasi-compressibility")
-    compressibility = 1.0e-7
-
-    def default_settings(self, case: Case, profile: str = "default") -> dict:
-        scheme = self.scheme
-        return {
-            "resolution": default_resolution(case, profile),
-            "kernel": scheme.kernel, "gradient": scheme.gradient, "gradient_reference": self.gradient_reference,
-            "ppe_source": scheme.source, "surface_detection": scheme.surface,
-            "re_number_density": 2.1, "re_laplacian": 4.0, "laplacian": scheme.laplacian,
-            "gamma": 0.01, "density_source_relaxation": self.density_source_relaxation, "beta": 0.97,
-            "alpha": 0.9, "surface_n_low": 0.8, "surface_n_high": 0.97,
-            "courant": 0.2, "acceleration_number": 0.25, "dt_max": 1.0e-3, "dt_min": 1.0e-7,
-            "ppe_tolerance": 1.0e-8, "ppe_max_iterations": 500, "amg_method": "rs",
-            "amg_rebuild_every": 1000, "amg_rebuild_iterations": 20, "amg_rebuild_excess": 40,
-            "compressibility": self.compressibility, "clip_negative_pressure": True,
-            "collision": True, "collision_distance": 0.8, "collision_restitution": 0.2,
-            "dummy_pressure": "extrapolated", "smooth_walls": True,
-            "probe_radius": 1.0, "wall_layers": 1, "dummy_layers": 2, "neighbour_skin": 0.5,
-        }
+    settings = mps_settings(PRESENT, gradient_reference="self", compressibility=1.0e-7)
 
     def bench_settings(self, case: Case):
         return [("default", {})]
@@ -149,40 +150,15 @@ class MPSSolver(Solver):
         def bad(key, problem, allowed):
             return InputError(None, f"--set {key}", problem, allowed)
 
-        for key, allowed in (("kernel", COMPONENT_CHOICES["kernel"]), ("gradient", COMPONENT_CHOICES["gradient"]),
-                             ("ppe_source", COMPONENT_CHOICES["ppe_source"]),
-                             ("surface_detection", COMPONENT_CHOICES["surface_detection"]),
-                             ("laplacian", COMPONENT_CHOICES["laplacian"]),
-                             ("gradient_reference", ("self", "min")),
-                             ("dummy_pressure", ("extrapolated", "none")), ("amg_method", ("rs", "sa"))):
-            if settings[key] not in allowed:
-                raise bad(key, f"unknown value {settings[key]!r}", " | ".join(allowed))
         l0 = settings["resolution"]
-        if not (isinstance(l0, (int, float)) and l0 > 0):
-            raise InputError(None, "--resolution", f"must be a positive spacing in m, got {l0!r}")
         short = min(case.tank.length, case.tank.height)
         if l0 > short / 4:
             raise InputError(None, "--resolution", f"{l0:g} m is too coarse for a {short:g} m tank side",
                              f"resolution <= {short / 4:g} m")
-        for key in ("re_number_density", "re_laplacian", "courant", "dt_max", "dt_min", "ppe_tolerance",
-                    "probe_radius", "neighbour_skin", "collision_distance"):
-            if not settings[key] > 0:
-                raise bad(key, f"must be > 0, got {settings[key]!r}", "a positive number")
-        if settings["acceleration_number"] < 0:
-            raise bad("acceleration_number", f"must be >= 0, got {settings['acceleration_number']!r}", "0 (off) or > 0")
-        for key in ("gamma", "density_source_relaxation", "alpha", "beta", "surface_n_low", "surface_n_high", "collision_restitution"):
-            if not 0.0 <= settings[key] <= 1.0:
-                raise bad(key, f"must be in [0, 1], got {settings[key]!r}", "0 <= value <= 1")
         if settings["surface_n_low"] > settings["surface_n_high"]:
             raise bad("surface_n_low", "is above surface_n_high", "surface_n_low <= surface_n_high")
         if settings["re_number_density"] > settings["re_laplacian"]:
             raise bad("re_number_density", "is larger than re_laplacian", "re_number_density <= re_laplacian")
-        for key in ("wall_layers", "ppe_max_iterations", "amg_rebuild_every", "amg_rebuild_iterations",
-                    "amg_rebuild_excess"):
-            if settings[key] < 1:
-                raise bad(key, f"must be >= 1, got {settings[key]!r}", "an integer >= 1")
-        if settings["dummy_layers"] < 0:
-            raise bad("dummy_layers", f"must be >= 0, got {settings['dummy_layers']!r}", "an integer >= 0")
         if settings["laplacian"] == "hl" and _on_a_lattice_distance(settings["re_laplacian"]):
             raise bad("re_laplacian", f"{settings['re_laplacian']!r} is a lattice distance sqrt(i^2 + j^2): the HL "
                       "weight does not vanish at re, so lattice neighbours exactly at re would be in or out by "
@@ -191,19 +167,6 @@ class MPSSolver(Solver):
             if settings["smooth_walls"]:
                 raise bad("smooth_walls", "applies to Eqs. (3)-(4) only: the corrected gradient needs every "
                           "neighbour's full term to stay exact", "false with gradient = corrected")
-        if "stabiliser" in settings:
-            if settings["stabiliser"] not in COMPONENT_CHOICES["stabiliser"]:
-                raise bad("stabiliser", f"unknown value {settings['stabiliser']!r}",
-                          " | ".join(COMPONENT_CHOICES["stabiliser"]))
-            if settings["shifting_coefficient"] < 0:
-                raise bad("shifting_coefficient", f"must be >= 0, got {settings['shifting_coefficient']!r}",
-                          "0 (off) or > 0")
-            if not 0.0 <= settings["shifting_max_diffusion"] <= 0.5:
-                raise bad("shifting_max_diffusion", f"must be in [0, 0.5], got {settings['shifting_max_diffusion']!r}",
-                          "0 <= value <= 0.5")
-            if not 0.0 < settings["correction_min_eigenvalue"] <= 1.0:
-                raise bad("correction_min_eigenvalue", f"must be in (0, 1], got "
-                          f"{settings['correction_min_eigenvalue']!r}", "0 < value <= 1")
 
     def scheme_for(self, settings: dict) -> Scheme:
         """The scheme the settings choose: this solver's own, or "custom" when a component was changed."""
@@ -268,11 +231,9 @@ class MPSTraditionalSolver(MPSSolver):
     scheme = TRADITIONAL
     #: Koshizuka & Oka's (1996) own form of Eq. (3), with the neighbourhood minimum in place of phi_i:
     #: Eq. (3) as printed is unstable even in a tank at rest (docs/mps.md). The Eq. (10) source is
-    #: used as printed (relaxation 1), so that the comparison with the present scheme is fair.
-    gradient_reference = "min"
-    density_source_relaxation = 1.0
-    #: water's own compressibility: the traditional scheme as Koshizuka & Oka ran it
-    compressibility = WATER_COMPRESSIBILITY
+    #: used as printed (relaxation 1), so that the comparison with the present scheme is fair; water's
+    #: own compressibility: the traditional scheme as Koshizuka & Oka ran it
+    settings = mps_settings(TRADITIONAL, gradient_reference="min", compressibility=WATER_COMPRESSIBILITY)
 
 
 class MPSEnhancedSolver(MPSSolver):
@@ -291,30 +252,17 @@ class MPSEnhancedSolver(MPSSolver):
     description = ("semi-implicit MPS, enhanced (not the paper's): kernel (6), first-order corrected gradient "
                    "(p_j - p_i) C_i (Khayyer & Gotoh 2011), mixed PPE source (11), surface (13)-(14), particle "
                    "shifting without its surface-normal part (Lind et al. 2012, Khayyer et al. 2017); tank frame")
-    settings_help = {**SETTINGS_HELP, **ENHANCED_SETTINGS_HELP}
     scheme = ENHANCED
-    gradient_reference = "self"
-    density_source_relaxation = 1.0
-    compressibility = WATER_COMPRESSIBILITY
-    smooth_walls = False
-    shifting_coefficient = 5.0
-    #: the HL's radius (x l0), chosen by measurement among 2.1-2.6 (docs/mps.md)
-    re_laplacian = 2.1
-
-    def default_settings(self, case: Case, profile: str = "default") -> dict:
-        settings = super().default_settings(case, profile)
-        settings.update({
-            # the collision model as a dynamic stabiliser: a pair closer than 0.9 l0 that still
-            # approaches loses its approach velocity, no rebound (docs/mps.md)
-            "collision_distance": 0.9, "collision_restitution": 0.0,
-            "smooth_walls": self.smooth_walls, "stabiliser": self.scheme.stabiliser,
-            "shifting_coefficient": self.shifting_coefficient, "shifting_speed_floor": 1.0,
-            "shifting_max_diffusion": 0.2,
-            "error_compensation": True, "ppe_air_neighbours": True, "walls_above_water_dry": True,
-            "correction_min_eigenvalue": 0.2,
-            # Khayyer & Gotoh's (2010) HL on a compact support (docs/mps.md, "The Laplacian")
-            "laplacian": self.scheme.laplacian, "re_laplacian": self.re_laplacian})
-        return settings
+    settings = mps_settings(ENHANCED, gradient_reference="self", compressibility=WATER_COMPRESSIBILITY).plus(
+        *ENHANCED_SETTINGS).with_defaults(
+        # the collision model as a dynamic stabiliser: a pair closer than 0.9 l0 that still
+        # approaches loses its approach velocity, no rebound (docs/mps.md)
+        collision_distance=0.9, collision_restitution=0.0,
+        # the corrected gradient needs every neighbour's full term to stay exact
+        smooth_walls=False,
+        # Khayyer & Gotoh's (2010) HL on a compact support, its radius chosen by measurement among
+        # 2.1-2.6 (docs/mps.md, "The Laplacian")
+        re_laplacian=2.1)
 
 
 __all__ = ["MPSSolver", "MPSTraditionalSolver", "MPSEnhancedSolver", "default_resolution"]

@@ -35,8 +35,8 @@ from typing import Any
 
 from workbench.errors import InputError, SolverFailure
 from workbench.model.case import Case
-from workbench.model.toml_tables import shown
 from workbench.solvers.base import Solver, SolverResult, saturating_count
+from workbench.solvers.settings import Setting, SettingTable
 
 from .contract import CENTRE_OF_MASS_FILE, INPUT_FILE, PROBES_FILE, SNAPSHOT_FOLDER, OutputProblem, check_surfaces, \
     input_document, parse_progress_line, read_centre_of_mass, read_probes, write_input
@@ -51,27 +51,12 @@ class CommandSolver(Solver):
 
     described: SolverDescription
 
-    def default_settings(self, case: Case, profile: str = "default") -> dict[str, Any]:
-        settings = dict(self.described.settings)
-        settings.update(self.described.profiles.get(profile, {}))
-        return settings
-
     def check_case(self, case: Case) -> None:
         missing = self.described.missing_requirements()
         if missing:
             raise InputError(self.described.path, "requires",
                              f"solver {self.name} needs the Python module(s) {', '.join(missing)}, not installed",
                              self.described.install or f"pip install {' '.join(missing)}")
-
-    def check_settings(self, case: Case, settings: dict[str, Any]) -> None:
-        """The description's [choices] and [ranges]."""
-        for key, allowed in self.described.choices.items():
-            if settings[key] not in allowed:
-                raise InputError(None, f"--set {key}", f"unknown value {shown(settings[key])}",
-                                 " | ".join(f'"{c}"' for c in allowed))
-        for key, (lo, hi) in self.described.ranges.items():
-            if not lo <= settings[key] <= hi:
-                raise InputError(None, f"--set {key}", f"{settings[key]:g} is out of range", f"{lo:g} <= {key} <= {hi:g}")
 
     def element_count(self, case: Case, settings: dict[str, Any]) -> int:
         values = {"water_area": case.water.area, "tank_length": case.tank.length, "tank_height": case.tank.height,
@@ -200,17 +185,30 @@ def _kill_group(proc: subprocess.Popen) -> None:
         pass
 
 
+def setting_table(described: SolverDescription) -> SettingTable:
+    """The description's [settings] as the solver's declared settings: each one's type is its default's,
+    its per-profile defaults from [profiles], its choices from [choices], its bounds from [ranges]."""
+    declared = []
+    for key, value in described.settings.items():
+        kind = type(value)
+        per_profile = {p: kind(changed[key]) for p, changed in described.profiles.items() if key in changed}
+        default = {"default": value, **per_profile} if per_profile else value
+        lo, hi = described.ranges.get(key, (None, None))
+        declared.append(Setting(key, kind, default, described.settings_help.get(key, "(no help in the description file)"),
+                                choices=described.choices.get(key, ()), minimum=lo, maximum=hi))
+    return SettingTable(*declared)
+
+
 def solver_class(described: SolverDescription, colour_index: int = 0) -> type[CommandSolver]:
     """A Solver subclass for one description (it carries ``described``, by which the registry's scan of
     the built-in packages tells it from ours and leaves it to :mod:`.sources`)."""
-    help_text = {k: described.settings_help.get(k, "(no help in the description file)") for k in described.settings}
     attrs = {
         "described": described,
         "name": described.name,
         # the description file's hash is part of the version: an edited command or default is a new run key
         "version": f"{described.version}+{described.sha256[:8]}",
         "description": described.description or f"outside program ({described.path.name})",
-        "settings_help": help_text,
+        "settings": setting_table(described),
         "plan_order": described.plan_order,
         "report_order": described.report_order,
         "reference_rank": described.reference_rank,
