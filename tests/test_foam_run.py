@@ -99,7 +99,7 @@ def test_sway_snapshots_in_tank_frame(sway_run):
     case, rec = sway_run
     names = {f.name for f in rec.snapshot_files()}
     for t in ("0.0000", "0.2500", "0.5000"):
-        assert {f"surface_t{t}.csv", f"surface_t{t}.vtu", f"grid_t{t}.vtu"} <= names
+        assert {f"surface_t{t}.csv", f"surface_t{t}.vtu", f"field_t{t}.vtu"} <= names
     t0, (line0,) = read_surface(rec.path / "snapshots" / "surface_t0.0000.csv")
     assert np.allclose(line0[:, 1], case.water.depth, atol=1e-9)
     for t in ("0.2500", "0.5000"):
@@ -111,9 +111,16 @@ def test_sway_snapshots_in_tank_frame(sway_run):
         order = np.argsort(x)
         area = np.trapezoid(y[order], x[order])
         assert area == pytest.approx(case.water.area, rel=0.02)
-    grid = pv.read(rec.path / "snapshots" / "grid_t0.5000.vtu")
-    assert grid.n_cells == 1800 and "alpha.water" in grid.cell_data
+    grid = pv.read(rec.path / "snapshots" / "field_t0.5000.vtu")
+    assert grid.n_cells == 1800 and {"pressure", "velocity", "water_fraction"} <= set(grid.cell_data)
     assert np.allclose(grid.bounds[:4], [0, case.tank.length, 0, case.tank.height], atol=1e-6)
+    # gauge pressure: ~0 in the air, about hydrostatic at the bottom (the tank accelerates: 25 %)
+    water = np.asarray(grid.cell_data["water_fraction"])
+    p = np.asarray(grid.cell_data["pressure"])
+    assert np.abs(p[water < 0.01]).max() < 5.0
+    bottom = np.asarray(grid.cell_centers().points)[:, 1] < 0.02
+    assert np.median(p[bottom & (water > 0.99)]) == pytest.approx(case.fluid.density * 9.81 * case.water.depth,
+                                                                  rel=0.25)
 
 
 @pytest.mark.parametrize("frame", ["tank", "lab"])
@@ -157,8 +164,8 @@ def test_water_column_starts_exact_and_keeps_its_volume(tmp_path):
     # under the column at release: the impulsive pressure (72 % of hydrostatic at x = 0.11 m)
     assert df["B"].iloc[0] == pytest.approx(dam_break_bottom_pressure(0.11, 0.27, 0.33, 1000.0, 9.81), rel=0.03)
     assert abs(df["R"].iloc[0]) < 1.0  # the far wall is dry: gauge 0
-    grid = pv.read(rec.path / "snapshots" / "grid_t0.2000.vtu")
-    alpha = grid.cell_data["alpha.water"]
+    grid = pv.read(rec.path / "snapshots" / "field_t0.2000.vtu")
+    alpha = grid.cell_data["water_fraction"]
     assert alpha.sum() * 0.02 * 0.02 == pytest.approx(0.33 * 0.27, rel=1e-3)
 
 

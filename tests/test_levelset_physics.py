@@ -53,7 +53,7 @@ def test_hydrostatic_tank_at_rest(tmp_path):
     assert details["max_speed_m_s"] < 1e-3
     area = out.record.table("area.csv")
     assert np.abs(area["relative_change"]).max() < 1e-4
-    assert (out.path / "snapshots" / "levelset_t1.0000.vtu").is_file()
+    assert (out.path / "snapshots" / "field_t1.0000.vtu").is_file()
     assert (out.path / "snapshots" / "surface_t1.0000.csv").is_file()
 
 

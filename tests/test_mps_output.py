@@ -116,12 +116,15 @@ def test_particles_vtu_round_trips_every_field(tmp_path):
     kind = np.array([0] * 6 + [1] * 4 + [2] * 2, np.int8)
     surface = (np.arange(n) % 3 == 0).astype(np.int8)
     path = write_particles(tmp_path, 0.25, pos, vel, pressure, kind, surface)
-    assert path.name == "particles_t0.2500.vtu" and not list(tmp_path.glob(".*tmp*"))
+    assert path.name == "field_t0.2500.vtu" and not list(tmp_path.glob(".*tmp*"))
     mesh = meshio.read(path)
     np.testing.assert_allclose(mesh.points[:, :2], pos)
     np.testing.assert_allclose(mesh.point_data["velocity"][:, :2], vel)
     np.testing.assert_allclose(mesh.point_data["pressure"], pressure)
     assert np.array_equal(mesh.point_data["type"], kind) and np.array_equal(mesh.point_data["surface"], surface)
+    # the snapshot contract: fluid particles are water, wall and dummy particles the boundary
+    assert np.array_equal(mesh.point_data["water_fraction"], (kind == 0).astype(float))
+    assert np.array_equal(mesh.point_data["boundary"], (kind != 0).astype(np.int32))
 
 
 def test_snapshot_writes_particles_and_the_surface_the_report_reads(tmp_path):
@@ -131,7 +134,7 @@ def test_snapshot_writes_particles_and_the_surface_the_report_reads(tmp_path):
     kind = np.array([0] * n + [1, 1], np.int8)
     write_snapshot(tmp_path, 1.5, pos, np.zeros_like(pos), np.zeros(len(pos)), kind, np.zeros(len(pos), np.int8), n,
                    LENGTH, HEIGHT, L0)
-    assert (tmp_path / "particles_t1.5000.vtu").exists()
+    assert (tmp_path / "field_t1.5000.vtu").exists()
     t, lines = read_surface(tmp_path / f"{surface_stem(1.5)}.csv")
     assert t == pytest.approx(1.5) and len(lines) == 1
     assert np.abs(lines[0][:, 1] - (0.09 + 0.5 * L0)).max() < 0.5 * L0

@@ -212,7 +212,7 @@ def test_present_scheme_as_printed_sloshes_too_fast_by_its_pressure_proportional
 # Martin & Moyce (1952) n^2 = 2 surge front, with its source: tests/published.py
 
 def dam_break_front(run_path: Path, t: float) -> float:
-    mesh = meshio.read(run_path / "snapshots" / f"particles_t{t:.4f}.vtu")
+    mesh = meshio.read(run_path / "snapshots" / f"field_t{t:.4f}.vtu")
     fluid = mesh.point_data["type"] == 0
     return float(mesh.points[fluid, 0].max())
 

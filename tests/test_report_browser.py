@@ -46,7 +46,8 @@ def _signal(t, scale, shift):
 
 
 def _write_fields(run_dir, case, t, kind):
-    """A field snapshot in the run's own VTU format: particles (MPS) or cells with a level set."""
+    """A field snapshot written here with meshio, by no solver's code: the snapshot contract
+    (workbench/rundir/snapshots.py) as an outside program would keep it, particles or cells."""
     folder = run_dir.path / "snapshots"
     folder.mkdir(parents=True, exist_ok=True)
     L, depth = case.tank.length, case.water.depth
@@ -55,8 +56,9 @@ def _write_fields(run_dir, case, t, kind):
         x, y = np.meshgrid(np.arange(0.01, L, 0.02), np.arange(0.01, depth, 0.02))
         pts = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
         mesh = meshio.Mesh(pts, [("vertex", np.arange(len(pts))[:, None])],
-                           point_data={"pressure": rho_g * (depth - pts[:, 1]), "type": np.zeros(len(pts), int)})
-        meshio.write(folder / f"particles_t{t:.4f}.vtu", mesh)
+                           point_data={"pressure": rho_g * (depth - pts[:, 1]), "velocity": np.zeros((len(pts), 3)),
+                                       "water_fraction": np.ones(len(pts))})
+        meshio.write(folder / f"field_t{t:.4f}.vtu", mesh)
     else:
         nx, ny, h = 24, 12, L / 24
         xs, ys = np.meshgrid(np.arange(nx + 1) * h, np.arange(ny + 1) * h)
@@ -65,9 +67,10 @@ def _write_fields(run_dir, case, t, kind):
         n0 = (j * (nx + 1) + i).ravel()
         quads = np.column_stack([n0, n0 + 1, n0 + nx + 2, n0 + nx + 1])
         yc = (j.ravel() + 0.5) * h
-        mesh = meshio.Mesh(pts, [("quad", quads)], cell_data={"phi": [yc - depth],
-                                                            "pressure": [np.clip(rho_g * (depth - yc), 0, None)]})
-        meshio.write(folder / f"levelset_t{t:.4f}.vtu", mesh)
+        mesh = meshio.Mesh(pts, [("quad", quads)], cell_data={
+            "water_fraction": [np.clip((depth - yc) / h + 0.5, 0.0, 1.0)], "velocity": [np.zeros((len(quads), 2))],
+            "pressure": [np.clip(rho_g * (depth - yc), 0, None)]})
+        meshio.write(folder / f"field_t{t:.4f}.vtu", mesh)
     write_surface(folder, t, [np.array([[0.0, depth], [L, depth]])])
 
 

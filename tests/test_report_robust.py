@@ -27,7 +27,7 @@ def test_a_broken_run_or_snapshot_is_a_note_and_the_report_is_still_written(monk
     (next((root / "case2").glob("mps-*")) / "probes.csv").write_text("t,P1\nthis,is not a number\n")
     snap = next((root / "case1").glob("mps-*")) / "snapshots"
     snap.mkdir(exist_ok=True)
-    (snap / "particles_t2.0000.vtu").write_text("<not a vtu>")
+    (snap / "field_t2.0000.vtu").write_text("<not a vtu>")
     res = build_report([good, broken], tmp_path / "out", runs_root=root, history_dir=tmp_path / "h",
                        baseline_dir=tmp_path / "b", record=False)
     html = res.html.read_text()

@@ -15,7 +15,7 @@ import pandas as pd  # noqa: E402
 
 from workbench.compare.case_compare import CaseComparison, ProbeComparison  # noqa: E402
 from workbench.model.motion import TankMotion  # noqa: E402
-from workbench.rundir.snapshots import read_surface, surface_files  # noqa: E402
+from workbench.rundir.snapshots import field_path, read_field, read_surface, surface_files, surface_stem  # noqa: E402
 from workbench.solvers.registry import colour_of  # noqa: E402
 
 
@@ -447,92 +447,47 @@ def convergence_figure(doc: dict, max_panels: int = 12) -> plt.Figure | None:
 # field snapshots from the run directories' VTU files (the paper's Figs. 4, 6, 8, 9)
 # --------------------------------------------------------------------------------------------
 
-#: VTU field files a run directory may hold: prefix -> pressure field name (gauge Pa)
-FIELD_FILES = {"particles": "pressure", "levelset": "pressure", "grid": "p"}
-
-
 @dataclass
 class FieldSnapshot:
-    """One run's field at one instant in the tank frame: cells (polygons) or particles."""
+    """One run's field at one instant in the tank frame, as the report draws it: cells (polygons) or
+    particles, read from the run's field snapshot (the contract of :mod:`workbench.rundir.snapshots`)."""
 
     label: str
     kind: str  # "cells" | "particles"
     pressure: np.ndarray
     polygons: np.ndarray | None = None  # (n, 4, 2) cell corners
     points: np.ndarray | None = None  # (n, 2) particle centres
-    water: np.ndarray | None = None  # bool per cell / particle: water (not air, not wall)
+    water: np.ndarray | None = None  # bool per cell / particle: water_fraction >= 1/2
     walls: np.ndarray | None = None  # (m, 2) wall particles
     surface: list[np.ndarray] = field(default_factory=list)
     source: str = ""
 
 
-def _snapshot_file(folder: Path, prefix: str, t: float) -> Path | None:
-    f = folder / f"{prefix}_t{t:.4f}.vtu"
-    return f if f.is_file() else None
-
-
-def _water_by_level_set(phi: np.ndarray, centres_y: np.ndarray) -> np.ndarray:
-    """Water cells of a signed distance: the sign whose cells lie lower (no convention assumed)."""
-    neg = phi < 0
-    if neg.all() or (~neg).all():
-        return neg if neg.all() else ~neg
-    return neg if centres_y[neg].mean() <= centres_y[~neg].mean() else ~neg
-
-
-def _cell_polygons(points: np.ndarray, connectivity: np.ndarray) -> np.ndarray:
-    """(n, 4, 2) corners of 2-D cells in order around each cell: a quad's four nodes, or the four
-    lowest-z nodes of a hexahedron (a 2-D mesh extruded one cell deep), whatever its node order."""
-    conn = np.asarray(connectivity)
-    if conn.shape[1] > 4:
-        z = points[conn][:, :, 2]
-        conn = np.take_along_axis(conn, np.argsort(z, axis=1, kind="stable")[:, :4], axis=1)
-    xy = points[conn][:, :, :2]
-    centre = xy.mean(axis=1, keepdims=True)
-    angle = np.arctan2(xy[:, :, 1] - centre[:, :, 1], xy[:, :, 0] - centre[:, :, 0])
-    return np.take_along_axis(xy, np.argsort(angle, axis=1)[:, :, None], axis=1)
-
-
 def read_field_snapshot(label: str, run_dir: Path, t: float) -> FieldSnapshot | None:
-    """The field a run wrote at time t (particles_t*.vtu, levelset_t*.vtu or grid_t*.vtu) and its
-    surface polylines (surface_t*.vtu), or None when it wrote no field then."""
+    """The field snapshot a run wrote at time t (``snapshots/field_t*.vtu``) and its surface polylines
+    (surface_t*.vtu), or None when it wrote no field then; FieldProblem when the file breaks the contract."""
     import meshio
 
     folder = Path(run_dir) / "snapshots"
+    f = field_path(folder, t)
+    if not f.is_file():
+        return None
+    fld = read_field(f)
     surface = []
-    sf = _snapshot_file(folder, "surface", t)
-    if sf is not None:
+    sf = folder / f"{surface_stem(t)}.vtu"
+    if sf.is_file():
         mesh = meshio.read(sf)
         for block in mesh.cells:
             if block.type == "line":
-                seg = mesh.points[block.data][:, :, :2]
-                surface.extend(list(seg))  # segments: drawn as a LineCollection
-    for prefix, name in FIELD_FILES.items():
-        f = _snapshot_file(folder, prefix, t)
-        if f is None:
-            continue
-        mesh = meshio.read(f)
-        if prefix == "particles":
-            p = np.asarray(mesh.point_data[name], dtype=float)
-            kind = np.asarray(mesh.point_data.get("type", np.zeros(len(p))), dtype=int)
-            xy = mesh.points[:, :2]
-            fluid = kind == 0
-            return FieldSnapshot(label, "particles", p[fluid], points=xy[fluid], water=np.ones(fluid.sum(), bool),
-                                 walls=xy[~fluid], surface=surface, source=str(f))
-        cells = next((c for c in mesh.cells if c.type in ("quad", "hexahedron")), None)
-        if cells is None:
-            continue
-        corners = _cell_polygons(mesh.points, cells.data)
-        k = [i for i, c in enumerate(mesh.cells) if c.type == cells.type][0]
-        p = np.asarray(mesh.cell_data[name][k], dtype=float)
-        centres_y = corners[:, :, 1].mean(axis=1)
-        if "alpha.water" in mesh.cell_data:
-            water = np.asarray(mesh.cell_data["alpha.water"][k], dtype=float) >= 0.5
-        elif "phi" in mesh.cell_data:
-            water = _water_by_level_set(np.asarray(mesh.cell_data["phi"][k], dtype=float), centres_y)
-        else:
-            water = np.ones(len(p), bool)
-        return FieldSnapshot(label, "cells", p, polygons=corners, water=water, surface=surface, source=str(f))
-    return None
+                surface.extend(list(mesh.points[block.data][:, :, :2]))  # segments: drawn as a LineCollection
+    water = fld.water_fraction >= 0.5
+    if fld.kind == "particles":
+        fluid = ~fld.boundary
+        return FieldSnapshot(label, "particles", fld.pressure[fluid & water], points=fld.points[fluid & water],
+                             water=np.ones(int((fluid & water).sum()), bool), walls=fld.points[fld.boundary],
+                             surface=surface, source=str(f))
+    return FieldSnapshot(label, "cells", fld.pressure, polygons=fld.polygons, water=water, surface=surface,
+                         source=str(f))
 
 
 def field_snapshots(cmp: CaseComparison, t: float) -> plt.Figure | None:
@@ -545,7 +500,7 @@ def field_snapshots(cmp: CaseComparison, t: float) -> plt.Figure | None:
     for label, rec in cmp.runs.items():
         try:
             s = read_field_snapshot(label, rec.path, t)
-        except (Exception, SystemExit) as err:  # meshio exits on some broken files: that panel is left out
+        except (Exception, SystemExit) as err:  # a broken or non-conforming file: that panel is left out
             s = None
             unreadable.append(f"{label} ({type(err).__name__}: {str(err)[:80]})")
         if s is not None:

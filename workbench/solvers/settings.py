@@ -93,13 +93,13 @@ class Setting:
         if kind is bool:
             if isinstance(value, bool):
                 return value
-            raise InputError(None, self.key, f"must be true or false, got {shown(value)}")
+            raise InputError(None, self.key, f"must be true or false, got {shown(value)}", "true | false")
         if kind is int:
             if isinstance(value, int) and not isinstance(value, bool):
                 if abs(value) >= 2**63:  # compiled loops and OpenFOAM take 64-bit integers
                     raise InputError(None, self.key, "is too large an integer", "|value| < 2^63")
                 return value
-            raise InputError(None, self.key, f"must be an integer, got {shown(value)}")
+            raise InputError(None, self.key, f"must be an integer, got {shown(value)}", self.allowed())
         if kind is float:
             if isinstance(value, (int, float)) and not isinstance(value, bool):
                 try:
@@ -107,12 +107,12 @@ class Setting:
                 except OverflowError:
                     number = math.inf
                 if not math.isfinite(number):
-                    raise InputError(None, self.key, f"must be a finite number, got {shown(value)}")
+                    raise InputError(None, self.key, f"must be a finite number, got {shown(value)}", self.allowed())
                 return number
-            raise InputError(None, self.key, f"must be a number, got {shown(value)}")
+            raise InputError(None, self.key, f"must be a number, got {shown(value)}", self.allowed())
         if isinstance(value, str):
             return value
-        raise InputError(None, self.key, f"must be a string, got {shown(value)}")
+        raise InputError(None, self.key, f"must be a string, got {shown(value)}", self.allowed())
 
     def allowed(self) -> str:
         """What is allowed, in words: the choices, or the bounds ("0 < value <= 1", "an integer >= 1")."""

@@ -22,6 +22,7 @@ import numpy as np
 from workbench.model.case import Case
 from workbench.errors import SolverFailure
 from workbench.model.motion import TankMotion
+from workbench.rundir.snapshots import write_cell_field
 from .foamfile import read_foam_list
 from .mesh import FoamMesh
 from .render import AIR_DENSITY, RenderedCase
@@ -237,22 +238,28 @@ def surface_polylines(alpha: np.ndarray, mesh: FoamMesh, level: float = 0.5) -> 
     return [np.asarray(line, dtype=float) for line in gen.lines(level) if len(line) >= 2]
 
 
-def write_grid_snapshot(grid, motion: TankMotion, t: float, path: Path) -> None:
-    """The cells at time t in the tank frame (alpha.water, p, p_rgh, U relative to the tank) as VTU."""
-    g = grid.copy()
-    pts = np.asarray(g.points, dtype=float).copy()
+#: VTK's cell type number of a hexahedron (pyvista's cells_dict keys)
+CELL_HEXAHEDRON = 12
+
+
+def write_grid_snapshot(grid, motion: TankMotion, t: float, snapshot_dir: Path) -> Path | None:
+    """The cells at time t in the tank frame as the run's field snapshot (workbench.rundir.snapshots):
+    gauge pressure, velocity relative to the tank, alpha.water as the water fraction.
+
+    Gauge: p minus p in the highest dry cell (alpha.water < 0.01; 0 if every cell is wet), the
+    probes' reference without its air column (rho_air / rho_w = 0.1 % of the water's pressures).
+    None (nothing written) for a mesh of other cells or without p and U: the surface is the record then."""
+    if not {"p", "U", "alpha.water"} <= set(grid.cell_data) or set(grid.cells_dict) != {CELL_HEXAHEDRON}:
+        return None
+    pts = np.asarray(grid.points, dtype=float).copy()
     pts[:, :2] = motion.lab_to_tank(pts[:, :2], t)
-    g.points = pts
-    if "U" in g.cell_data:
-        U = np.asarray(g.cell_data["U"], dtype=float)
-        c = motion.lab_to_tank(np.asarray(grid.cell_centers().points)[:, :2], t)
-        rel = motion.velocity_to_tank(c, U[:, :2], t)
-        g.cell_data["U_tank"] = np.column_stack([rel, np.zeros(len(rel))])
-    for name in list(g.cell_data):
-        if name not in ("alpha.water", "p", "p_rgh", "U_tank"):
-            del g.cell_data[name]
-    for name in list(g.point_data):
-        del g.point_data[name]
-    tmp = path.with_name(f".{path.name}.tmp.vtu")
-    g.save(str(tmp))
-    tmp.replace(path)
+    hexahedra = np.asarray(grid.cells_dict[CELL_HEXAHEDRON], dtype=np.int64)
+    alpha = np.clip(np.asarray(grid.cell_data["alpha.water"], dtype=float), 0.0, 1.0)
+    p = np.asarray(grid.cell_data["p"], dtype=float)
+    centres = motion.lab_to_tank(np.asarray(grid.cell_centers().points)[:, :2], t)
+    dry = alpha < 0.01
+    reference = float(p[dry][np.argmax(centres[dry, 1])]) if dry.any() else 0.0
+    U = np.asarray(grid.cell_data["U"], dtype=float)
+    velocity = motion.velocity_to_tank(centres, U[:, :2], t)
+    return write_cell_field(snapshot_dir, t, pts, hexahedra, p - reference, velocity, alpha,
+                            extra={"p_openfoam": p})

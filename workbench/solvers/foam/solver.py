@@ -28,7 +28,8 @@ Output. Wall pressure every time step from ``patchProbes`` (face values of p on 
 bracketing each probe, interpolated to it; the faces move with the mesh), made gauge by removing the
 air pressure in a dry cell under the roof (readback.gauge_pressure), resampled to the case's probe interval. At the snapshot
 times: the alpha = 0.5 contour in the tank frame (``snapshots/surface_t*.csv/.vtu``) and the cells
-(``snapshots/grid_t*.vtu``). The rendered case, its logs (``log.*``) and the OpenFOAM output stay in
+(the field snapshot ``snapshots/field_t*.vtu``: gauge pressure, velocity relative to the tank,
+alpha.water as the water fraction). The rendered case, its logs (``log.*``) and the OpenFOAM output stay in
 the run directory, so the case can be inspected or rerun by hand.
 
 Cost: ~ cells x steps; Case 1 at 5 mm (28 800 cells) needs about 10^4 steps for 10 s.
@@ -45,7 +46,7 @@ import numpy as np
 from workbench.model.case import Case
 from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
-from workbench.rundir.snapshots import surface_stem, write_surface
+from workbench.rundir.snapshots import write_surface
 from workbench.solvers.base import Solver, SolverResult, ensemble_member
 from workbench.solvers.settings import SettingTable, choice, integer, number, positive, resolution, text
 from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
@@ -242,8 +243,7 @@ def _write_snapshot(rc: RenderedCase, motion: TankMotion, run_dir, t: float) -> 
     grid = readback.read_cells(rc.path, t)
     alpha = readback.tank_frame_alpha(grid, rc.mesh, motion, t)
     write_surface(run_dir.snapshot_dir, t, readback.surface_polylines(alpha, rc.mesh))
-    stem = surface_stem(t).replace("surface_", "grid_")
-    readback.write_grid_snapshot(grid, motion, t, run_dir.snapshot_dir / f"{stem}.vtu")
+    readback.write_grid_snapshot(grid, motion, t, run_dir.snapshot_dir)
 
 
 def _details(rc: RenderedCase, settings: dict, processes: int, log: InterFoamLog, phases: dict,

@@ -31,7 +31,6 @@ from __future__ import annotations
 import math
 import time
 
-import meshio
 import numpy as np
 import pandas as pd
 from scipy import ndimage
@@ -40,7 +39,7 @@ from workbench.model.case import Case
 from workbench.errors import InputError, SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.directory import AREA_TABLE
-from workbench.rundir.snapshots import write_surface
+from workbench.rundir.snapshots import write_cell_field, write_surface
 from workbench.solvers.base import Solver, SolverResult, ensemble_member, saturating_count
 from workbench.solvers.settings import SettingTable, choice, flag, integer, number, positive, resolution
 from workbench.solvers.perturbation import SURFACE_FRACTION, SURFACE_MODES, surface_displacement, water_height
@@ -311,15 +310,9 @@ class LevelSetRun:
         uc, vc = centre_velocity(st.u, st.v)
         wet = st.phi > 0.0
         vel = np.column_stack([np.where(wet, uc, 0.0).ravel(), np.where(wet, vc, 0.0).ravel(), np.zeros(g.n_cells)])
-        mesh = meshio.Mesh(points, [("quad", quads)], cell_data={
-            "phi": [st.phi.ravel().copy()],
-            "pressure": [(self.case.fluid.density * np.where(wet, st.kinematic_pressure, 0.0)).ravel()],
-            "velocity": [vel],
-        })
-        final = self.run_dir.snapshot_dir / f"levelset_t{t:.4f}.vtu"
-        tmp = final.with_name(f".{final.stem}.tmp.vtu")
-        meshio.write(tmp, mesh)
-        tmp.replace(final)
+        pressure = self.case.fluid.density * np.where(wet, st.kinematic_pressure, 0.0)
+        write_cell_field(self.run_dir.snapshot_dir, t, points[:, :2], quads, pressure.ravel(), vel,
+                         wet.ravel().astype(float), extra={"phi": st.phi.ravel().copy()})
 
     def check_health(self, t: float, step: int, area: float) -> None:
         st = self.state

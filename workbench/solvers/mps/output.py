@@ -1,8 +1,10 @@
 """Snapshots of an MPS run: the particles as VTU, and the free surface as polylines.
 
-Particles: ``particles_t{t:.4f}.vtu`` (meshio, vertex cells) with point data ``velocity`` (tank
-frame, m/s), ``pressure`` (gauge Pa), ``type`` (0 fluid, 1 wall, 2 dummy) and ``surface`` (1 where
-the scheme flagged a free-surface particle). Readable by ParaView and pyvista.
+Particles: the run's field snapshot ``field_t{t:.4f}.vtu`` (the contract of
+:mod:`workbench.rundir.snapshots`: point data ``pressure`` gauge Pa, ``velocity`` tank frame m/s,
+``water_fraction`` 1 for a fluid particle, ``boundary`` 1 for a wall or dummy particle), and the
+MPS's own ``type`` (0 fluid, 1 wall, 2 dummy) and ``surface`` (1 where the scheme flagged a
+free-surface particle). Readable by ParaView and pyvista.
 
 Free surface (:func:`free_surface_polylines`, written with
 :func:`workbench.rundir.snapshots.write_surface`): an iso-line of a kernel-smoothed colour function
@@ -32,11 +34,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import contourpy
-import meshio
 import numpy as np
 from numba import njit
 
-from workbench.rundir.snapshots import write_surface
+from workbench.rundir.snapshots import write_particle_field, write_surface
 
 #: radius of the colour function's kernel, in particle spacings
 COLOUR_RADIUS = 2.5
@@ -188,19 +189,10 @@ def free_surface_polylines(fluid_pos: np.ndarray, length: float, height: float, 
 
 def write_particles(snapshot_dir: Path, t: float, pos: np.ndarray, vel: np.ndarray, pressure: np.ndarray,
                     kind: np.ndarray, surface: np.ndarray) -> Path:
-    snapshot_dir = Path(snapshot_dir)
-    snapshot_dir.mkdir(parents=True, exist_ok=True)
-    n = len(pos)
-    mesh = meshio.Mesh(
-        np.column_stack([pos, np.zeros(n)]),
-        [("vertex", np.arange(n, dtype=np.int64)[:, None])],
-        point_data={"velocity": np.column_stack([vel, np.zeros(n)]), "pressure": np.asarray(pressure, float),
-                    "type": kind.astype(np.int32), "surface": surface.astype(np.int32)})
-    final = snapshot_dir / f"particles_t{t:.4f}.vtu"
-    tmp = snapshot_dir / f".particles_t{t:.4f}.tmp.vtu"
-    meshio.write(tmp, mesh)
-    tmp.replace(final)
-    return final
+    fluid = np.asarray(kind) == 0
+    return write_particle_field(snapshot_dir, t, pos, pressure, vel, fluid.astype(float), boundary=~fluid,
+                                extra={"type": np.asarray(kind, dtype=np.int32),
+                                       "surface": np.asarray(surface, dtype=np.int32)})
 
 
 def write_snapshot(snapshot_dir: Path, t: float, pos, vel, pressure, kind, surface, n_fluid: int,

@@ -13,8 +13,10 @@ Out: the program writes into its output folder
   and resampled (linearly) onto the case's sample times;
 - optionally ``centre_of_mass.csv`` (columns ``t, x_m, y_m``: the water's centre of mass in the
   tank frame; the free-sloshing check fits its period to it where it is given);
-- optionally ``snapshots/surface_t{t:.4f}.csv`` (columns ``t, polyline, x, y``, tank frame) and any
-  VTU files, copied into the run's ``snapshots/``;
+- optionally ``snapshots/surface_t{t:.4f}.csv`` (columns ``t, polyline, x, y``, tank frame), the
+  field snapshots ``snapshots/field_t{t:.4f}.vtu`` (the contract of :mod:`workbench.rundir.snapshots`:
+  pressure, velocity, water_fraction; the report draws them) and any further VTU files, copied into
+  the run's ``snapshots/``;
 
 and reports progress with stdout lines ``@progress t=<simulated s> [free text]`` and, at the end,
 optionally ``@result steps=<int> [<count name>=<int> ...]`` (:func:`parse_progress_line`).
@@ -35,7 +37,7 @@ from workbench import __version__
 from workbench.files import atomic_write_json
 from workbench.model.case import Case
 from workbench.model.motion import TankMotion
-from workbench.rundir.snapshots import surface_stem
+from workbench.rundir.snapshots import field_path, surface_stem
 
 INPUT_FORMAT = "workbench-outside-input"
 INPUT_FORMAT_VERSION = 1
@@ -139,6 +141,12 @@ def input_document(case: Case, solver_name: str, solver_version: str, settings: 
             "probes_columns": ["t"] + case.probe_names,
             "snapshot_surface_files": [f"{SNAPSHOT_FOLDER}/{surface_stem(t)}.csv" for t in run.snapshot_times],
             "surface_columns": list(SURFACE_COLUMNS),
+            "snapshot_field_files": [f"{SNAPSHOT_FOLDER}/{field_path(Path(), t).name}" for t in run.snapshot_times],
+            "field_arrays": {"pressure": "Pa, gauge", "velocity": "m/s, relative to the tank",
+                             "water_fraction": "1 = water, 0 = air, fractional allowed",
+                             "boundary": "optional, particles: 1 = wall particle"},
+            "field_layout": "VTU, tank frame, z = 0: particles as vertex cells with point data, or grid cells "
+                            "(quad, or hexahedron one cell deep) with cell data",
             "centre_of_mass_csv": CENTRE_OF_MASS_FILE,
             "centre_of_mass_columns": list(CENTRE_OF_MASS_COLUMNS),
             "progress_line": "@progress t=<simulated time in s> [free text]",
