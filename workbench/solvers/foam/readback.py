@@ -248,7 +248,8 @@ def write_grid_snapshot(grid, motion: TankMotion, t: float, snapshot_dir: Path) 
 
     Gauge: p minus p in the highest dry cell (alpha.water < 0.01; 0 if every cell is wet), the
     probes' reference without its air column (rho_air / rho_w = 0.1 % of the water's pressures).
-    None (nothing written) for a mesh of other cells or without p and U: the surface is the record then."""
+    None (nothing written) for a mesh of other cells or without p and U (t = 0: the case's 0/ holds no
+    p before the first step): the surface is the record then."""
     if not {"p", "U", "alpha.water"} <= set(grid.cell_data) or set(grid.cells_dict) != {CELL_HEXAHEDRON}:
         return None
     pts = np.asarray(grid.points, dtype=float).copy()
