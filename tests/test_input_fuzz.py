@@ -28,6 +28,7 @@ import tracemalloc
 from pathlib import Path
 
 import pytest
+import tomli_w
 from hypothesis import event, example, given, strategies as st
 
 from workbench.errors import InputError
@@ -41,51 +42,12 @@ SECRET = "SECRET:do-not-echo"  # not a name: a name may be named back, file text
 SPHERIC = BUILTIN_DIR / "data" / "spheric_test10"
 
 
+# the TOML the fuzzers write: tomli-w (tomllib only reads); the writer of the mutated documents
 # --------------------------------------------------------------------------------------------
-# a TOML writer (tomllib only reads): every document as top-level keys with inline values
-# --------------------------------------------------------------------------------------------
-
-
-def toml_string(s: str) -> str:
-    out = []
-    for ch in s:
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04x}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
-def toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else toml_string(k)
-
-
-def toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return toml_string(v)
-    if isinstance(v, (datetime.date, datetime.time)):
-        return v.isoformat()
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(type(v))
 
 
 def toml_document(doc: dict) -> str:
-    return "\n".join(f"{toml_key(k)} = {toml_value(v)}" for k, v in doc.items()) + "\n"
+    return tomli_w.dumps(doc)
 
 
 def test_the_toml_writer_round_trips_the_builtin_files():

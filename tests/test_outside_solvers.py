@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.solvers.settings import SettingTable
 from workbench.commands.cli import main
 from workbench.errors import InputError, RunFailed
 from workbench.execution.runner import run_case

@@ -12,7 +12,6 @@ import pytest
 from workbench.commands.settings import docs_tables, generated_table, settings_listing
 from workbench.errors import InputError
 from workbench.model.case import load_case
-from workbench.solvers.base import Solver, SolverResult
 from workbench.solvers.registry import get_solver, solver_names
 from workbench.solvers.settings import Setting, SettingTable, choice, fraction, integer, number, positive
 

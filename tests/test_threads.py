@@ -34,7 +34,7 @@ def test_bad_thread_count_names_the_variable_and_writes_nothing(value, runs_root
 
 
 def test_idle_cores_counts_the_cores_other_work_leaves_free(monkeypatch):
-    """From two /proc/stat readings: busy share 0.5 of 4 cores -> 2 idle; fully busy -> still 1;
+    """From two CPU-time readings: busy share 0.5 of 4 cores -> 2 idle; fully busy -> still 1;
     unreadable -> all cores."""
     import workbench.solvers.threads as threads
 
@@ -73,15 +73,14 @@ def test_governor_counts_other_processes_not_its_own_threads(monkeypatch):
     monkeypatch.setattr("workbench.solvers.threads.use_threads", set_to.append)
     samples = iter([
         (0.0, (0.0, 0.0), 0.0),
-        (10.0, (4000.0, 4000.0), 40.0),  # all 4 cores busy, all of it ours: keep 4
-        (20.0, (8000.0, 8000.0), 60.0),  # 4 busy, 2 ours: 2 others -> 2 threads
-        (30.0, (11000.0, 12000.0), 80.0),  # 3 busy, 2 ours: 1 other -> 3 threads
-        (40.0, (14000.0, 16000.0), 110.0),  # 3 busy, all ours -> 4 threads
+        (10.0, (40.0, 40.0), 40.0),  # all 4 cores busy, all of it ours: keep 4 (CPU seconds)
+        (20.0, (80.0, 80.0), 60.0),  # 4 busy, 2 ours: 2 others -> 2 threads
+        (30.0, (110.0, 120.0), 80.0),  # 3 busy, 2 ours: 1 other -> 3 threads
+        (40.0, (140.0, 160.0), 110.0),  # 3 busy, all ours -> 4 threads
     ])
     gov = ThreadGovernor.__new__(ThreadGovernor)
     monkeypatch.setattr(gov, "_sample", lambda: next(samples), raising=False)
     ThreadGovernor.__init__(gov, 4, auto=True, interval=0.0)
-    gov._tick = 100.0
     clock = iter([10.0, 20.0, 30.0, 40.0])
     monkeypatch.setattr("workbench.solvers.threads.time.perf_counter", lambda: next(clock) + 1e-9)
     for _ in range(4):

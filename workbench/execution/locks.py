@@ -53,7 +53,11 @@ def _boot_id() -> str:
 
 def process_start(pid: int) -> str | None:
     """The process's start time in clock ticks since boot (/proc/PID/stat field 22), None if gone
-    (or a zombie)."""
+    (or a zombie).
+
+    Our own reader, not psutil's ``create_time`` (measured 127 against 157 us a call): the lock files
+    of running processes hold this integer, and psutil's float of seconds since the epoch would
+    make a lock written by the previous version look like another process's, and be broken."""
     try:
         text = Path(f"/proc/{pid}/stat").read_text()
     except FileNotFoundError:

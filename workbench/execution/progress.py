@@ -2,6 +2,10 @@
 
 On a terminal the line is redrawn a few times a second; in a log (not a TTY) a line is printed
 every ``log_every`` seconds of wall time so CI and tox logs stay short but alive.
+
+Our own line, not rich's Progress (measured: 1.8 against 6.9 us an update, and 190 ms to import):
+rich writes nothing to a non-terminal until the end (80 characters for a whole run, where a CI log
+needs a line every 10 s), and its ETA is by task count, not by simulated time.
 """
 
 from __future__ import annotations

@@ -668,6 +668,8 @@ def draw_overlay(img: np.ndarray, cols, rows, path: Path, *, xc: AxisCalibration
     return path
 
 
+# The stub is written as text, not with tomli-w: it carries comments for the user to fill in
+# (the time offset's meaning, what to check), which tomli-w cannot write.
 def _write_source_stub(out: Path, name: str, csv_name: str, probe: str, t_unit: str, p_unit: str,
                        time_offset: float, how: str) -> tuple[Path, str]:
     """Create source.toml (a stub to fill in) or append this curve to an existing one."""

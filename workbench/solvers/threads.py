@@ -20,6 +20,7 @@ import os
 import time
 
 import numpy as np
+import psutil
 
 from workbench.errors import InputError
 
@@ -27,17 +28,18 @@ ENV = "WORKBENCH_THREADS"
 
 
 def _cpu_times() -> tuple[float, float] | None:
-    """(busy, total) jiffies summed over all CPUs, or None where /proc/stat is unreadable."""
+    """(busy, total) CPU seconds summed over all CPUs, or None where the system does not say.
+
+    psutil instead of our own /proc/stat parser (measured: 85 against 96 us a call, the same
+    figures on Linux), because it also answers on macOS and Windows; it is already installed
+    with Dask's distributed."""
     try:
-        with open("/proc/stat") as f:
-            fields = f.readline().split()
-    except OSError:
+        times = psutil.cpu_times()
+    except (OSError, RuntimeError, NotImplementedError):
         return None
-    if not fields or fields[0] != "cpu":
-        return None
-    values = [float(v) for v in fields[1:]]
-    idle = values[3] + (values[4] if len(values) > 4 else 0.0)  # idle + iowait
-    return sum(values) - idle, sum(values)
+    total = sum(times)
+    idle = times.idle + getattr(times, "iowait", 0.0)
+    return total - idle, total
 
 
 def idle_cores(cores: int, interval: float = 0.25) -> int:
@@ -100,7 +102,6 @@ class ThreadGovernor:
         self.t0 = time.perf_counter()
         self.changes: list[tuple[float, int]] = [(0.0, threads)]
         self._mark = self._sample()
-        self._tick = float(os.sysconf("SC_CLK_TCK")) if hasattr(os, "sysconf") else 100.0
 
     def _sample(self):
         return time.perf_counter(), _cpu_times(), time.process_time()
@@ -116,7 +117,7 @@ class ThreadGovernor:
         self._mark = mark
         if c0 is None or c1 is None or w1 <= w0:
             return
-        busy_cores = (c1[0] - c0[0]) / self._tick / (w1 - w0)
+        busy_cores = (c1[0] - c0[0]) / (w1 - w0)  # CPU seconds per wall second
         own_cores = (p1 - p0) / (w1 - w0)
         others = max(0.0, busy_cores - own_cores)
         n = int(np.clip(round(self.cores - others), 1, self.cores))

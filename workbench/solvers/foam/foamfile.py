@@ -51,6 +51,9 @@ def foam_scalar_list(values: np.ndarray) -> str:
     return f"nonuniform List<scalar>\n{len(values)}\n(\n{body}\n)"
 
 
+# Our own reader, not foamlib's (1.7.10, measured on a quick spheric10 case: the mesh points
+# 8.2 against 12.0 ms, a nonuniform alpha.water 0.3 against 7.2 ms, equal arrays): our templates write
+# ASCII (writeFormat ascii), which is all this reads; foamlib's binary support is not needed there.
 def read_foam_list(path: Path, kind: str = "scalar") -> np.ndarray:
     """The internalField (or a bare list file like polyMesh/points) of an ascii OpenFOAM file."""
     text = Path(path).read_text(encoding="utf-8", errors="replace")

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from workbench.model.case import Case
-from workbench.errors import InputError, SolverFailure
+from workbench.errors import SolverFailure
 from workbench.model.motion import TankMotion
 from workbench.rundir.snapshots import write_surface
 from workbench.solvers.base import Solver, SolverResult, ensemble_member
