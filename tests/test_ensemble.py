@@ -142,6 +142,20 @@ def test_ensemble_members_differ_are_stated_and_are_reused(small_case, tmp_path,
     assert latest_runs(small_case, runs, profile="quick")["levelset"].path == metas[0]
 
 
+def test_ensemble_on_a_local_dask_cluster_names_itself_in_every_line(small_case, tmp_path, capsys):
+    """`workbench ensemble --jobs 2`: the cluster's lines (where it runs, the expected wall time,
+    each member's start and end) begin with the calling command's name, not validate's. One member
+    of the linear solver: the lines, not the physics (a levelset member compiles in each worker)."""
+    from workbench.commands.ensemble import ensemble
+
+    assert ensemble(str(small_case.path), "linear", 1, profile="quick", runs_root=tmp_path / "runs", jobs=2) == 0
+    err = capsys.readouterr().err
+    assert "ensemble: on a local Dask cluster of 2 worker process(es)" in err
+    assert "ensemble: expected wall time on 2 worker(s)" in err
+    assert "ensemble: started small_sway/linear" in err and "ensemble: [1/1] small_sway/linear" in err
+    assert "validate" not in err, err
+
+
 def test_validate_plans_members_for_cases_with_an_experiment_and_perturbable_solvers():
     from workbench.commands import validate as validate_mod
 

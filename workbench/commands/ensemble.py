@@ -69,7 +69,8 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     if jobs > 1 or scheduler:
         from workbench.execution.cluster import execute_on_cluster
 
-        results = execute_on_cluster(tasks, runs_root, force, expected, jobs=jobs, scheduler=scheduler)
+        results = execute_on_cluster(tasks, runs_root, force, expected, jobs=jobs, scheduler=scheduler,
+                                     command="ensemble")
     else:
         results = execute(tasks, runs_root, force, expected, command="ensemble")
     failed = [r for r in results if r.status == "failed"]

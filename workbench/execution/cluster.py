@@ -182,13 +182,14 @@ class ClusterProgress:
     """What the client shows: starts, finishes (the serial plan's line), the runs going on, the ETA."""
 
     def __init__(self, tasks: list[RunTask], expected: list[float | None], stream: TextIO,
-                 status_every: float = STATUS_EVERY_S):
+                 status_every: float = STATUS_EVERY_S, command: str = "validate"):
         self.tasks = tasks
+        self.command = command  # the calling command: every line's prefix
         self.expected = expected
         self.stream = stream
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.status_every = 1.0 if self.tty else status_every
-        self.plan = PlanProgress(expected, stream)
+        self.plan = PlanProgress(expected, stream, command=command)
         self.running: dict[int, dict[str, Any]] = {}
         self._lock = threading.Lock()
         self._last_status = time.monotonic()
@@ -234,7 +235,7 @@ class ClusterProgress:
             starts = [(i, dict(info)) for i, info in self.running.items() if info.pop("announce", False)]
         for i, info in sorted(starts):
             task = self.tasks[i]
-            self._write(f"validate: started {task.label} ({task.purpose}) on {info.get('where', '?')}")
+            self._write(f"{self.command}: started {task.label} ({task.purpose}) on {info.get('where', '?')}")
         if time.monotonic() - self._last_status < self.status_every:
             return
         self._last_status = time.monotonic()
@@ -266,7 +267,7 @@ class ClusterProgress:
         eta, unknown = self.plan.eta(self.remaining_of)
         tail = f" (+{unknown} run(s) without a recorded cost)" if unknown else ""
         elapsed = time.perf_counter() - self.plan.start
-        return (f"validate: {done}/{len(self.tasks)} done, {len(running)} running on {workers} worker(s), {queued} "
+        return (f"{self.command}: {done}/{len(self.tasks)} done, {len(running)} running on {workers} worker(s), {queued} "
                 f"queued; elapsed {format_seconds(elapsed)}, ETA {format_seconds(eta)}{tail}"
                 + ("; running: " + "; ".join(parts) if parts else ""))
 
@@ -291,14 +292,15 @@ def execute_on_cluster(tasks: list[RunTask], runs_root: Path | None = None, forc
                        expected: list[float | None] | None = None,
                        on_result: Callable[[int, TaskResult], None] | None = None, *, jobs: int | None = None,
                        scheduler: str | None = None, stream: TextIO | None = None,
-                       status_every: float = STATUS_EVERY_S) -> list[TaskResult]:
-    """Run the tasks on Dask workers; the results in plan order (``on_result`` as each one ends)."""
+                       status_every: float = STATUS_EVERY_S, command: str = "validate") -> list[TaskResult]:
+    """Run the tasks on Dask workers; the results in plan order (``on_result`` as each one ends).
+    ``command`` (the calling command's name) begins every line it writes."""
     stream = stream or sys.stderr
     expected = expected or [None] * len(tasks)
     root = Path(runs_root if runs_root is not None else default_runs_root()).resolve()
     token = uuid.uuid4().hex
     topic = f"workbench-{token}"
-    progress = ClusterProgress(tasks, expected, stream, status_every)
+    progress = ClusterProgress(tasks, expected, stream, status_every, command)
     results: dict[int, TaskResult] = {}
     with dask_client(jobs, scheduler) as client:  # a scheduler it cannot reach: nothing is written
         root.mkdir(parents=True, exist_ok=True)
@@ -306,12 +308,12 @@ def execute_on_cluster(tasks: list[RunTask], runs_root: Path | None = None, forc
         marker.write_text(token + "\n", encoding="utf-8")
         try:
             if scheduler:
-                stream.write(f"validate: on the Dask cluster {scheduler}: {_workers(client)} worker thread(s); "
+                stream.write(f"{command}: on the Dask cluster {scheduler}: {_workers(client)} worker thread(s); "
                              f"run root {root}\n")
             else:
-                stream.write(f"validate: on a local Dask cluster of {jobs} worker process(es)\n")
+                stream.write(f"{command}: on a local Dask cluster of {jobs} worker process(es)\n")
             workers = _workers(client) or jobs or 1
-            stream.write(f"validate: expected wall time on {workers} worker(s), longest run first: "
+            stream.write(f"{command}: expected wall time on {workers} worker(s), longest run first: "
                          f"{format_seconds(expected_makespan(expected, workers))} from recorded costs\n")
             stream.flush()
             client.subscribe_topic(topic, progress.event)
@@ -339,7 +341,7 @@ def execute_on_cluster(tasks: list[RunTask], runs_root: Path | None = None, forc
                         on_result(i, result)
                 workers = _workers(client)
                 if workers == 0 and not warned and time.monotonic() - t0 > 10:
-                    stream.write(f"validate: the scheduler has no workers yet; waiting (start `dask worker "
+                    stream.write(f"{command}: the scheduler has no workers yet; waiting (start `dask worker "
                                  f"{scheduler}`)\n")
                     stream.flush()
                     warned = True
