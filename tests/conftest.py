@@ -6,6 +6,10 @@ Markers:
 - ``openfoam``: needs Debian's OpenFOAM; skipped when interFoam is missing, except where
   WORKBENCH_REQUIRE_OPENFOAM=1 (CI), where a missing OpenFOAM stops the session.
 
+Helpers shared by several test modules (synthetic solvers, cases built in memory) are in
+tests/helpers.py, imported as ``from helpers import ...``; the fixtures here are those that need a
+test's folder.
+
 Hypothesis profiles (the input fuzzers, tests/test_input_fuzz.py): ``default`` keeps the fuzzers
 within about a minute of the suite; ``pytest --hypothesis-profile=thorough`` runs 20 times as many
 examples. Failing examples are kept in a database under the system's temporary folder (not in the
@@ -97,33 +101,6 @@ def planted_case_file(tmp_path):
         path = tmp_path / f"{name}.toml"
         path.write_text(PLANTED_TANK.format(name=name, source=source))
         return path
-
-    return make
-
-
-@pytest.fixture
-def series_solver():
-    """``make(name, pressure)``: a Solver class named ``name`` whose run is the series ``pressure(times)``
-    (n_times or n_times x n_probes) at the case's sample times: a solver with a known answer."""
-    import numpy as np
-
-    from workbench.solvers.base import Solver, SolverResult
-
-    def make(name: str, pressure):
-        class Series(Solver):
-            settings_help = {"resolution": "unused"}
-
-            def default_settings(self, case, profile="default"):
-                return {"resolution": 0.01}
-
-            def run(self, case, settings, run_dir, progress):
-                times = run_dir.sampler.times
-                p = np.asarray(pressure(times), dtype=float)
-                run_dir.sampler.push_series(times, p.reshape(len(times), -1))
-                return SolverResult(steps=len(times), counts={"cells": 1})
-
-        Series.name = name
-        return Series
 
     return make
 

@@ -13,7 +13,8 @@ from workbench.compare.case_compare import compare_case
 from workbench.signals.measures import best_lag, error_norms, high_frequency_share, window_extremes
 from workbench.report.history import check_baseline, load_history, write_baseline
 from workbench.report import build_report
-from workbench.solvers.base import Solver, SolverResult
+
+from helpers import IMPACTS, impact_solver, series_solver
 
 
 def test_window_extremes_known_answer():
@@ -46,34 +47,9 @@ def test_error_norms_known_answer():
     assert e["rms_pa"] == pytest.approx(0.1) and e["nrms"] == pytest.approx(0.05) and e["correlation"] == pytest.approx(1)
 
 
-IMPACTS = [(1.2, 3000.0), (2.9, 3500.0), (4.6, 2800.0)]  # (t, peak above the quiet level) of the reference
-
-
-def synthetic(t, scale=1.0, shift=0.0):
-    quiet = 500 + 200 * np.sin(2 * np.pi * t / 1.7)
-    spikes = sum(scale * a * np.exp(-0.5 * ((t - tk - shift) / 0.004) ** 2) for tk, a in IMPACTS)
-    return quiet + spikes
-
-
-def make_solver(name, scale, shift):
-    class Synthetic(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
-
-        def run(self, case, settings, run_dir, progress):
-            t = run_dir.sampler.times
-            run_dir.sampler.push_series(t, np.column_stack([synthetic(t, scale, shift)] * len(case.probes)))
-            return SolverResult(steps=len(t), counts={"cells": 1})
-
-    Synthetic.name = name
-    return Synthetic()
-
-
 @pytest.fixture
 def synthetic_runs(monkeypatch, runs_root):
-    solvers = {"openfoam": make_solver("openfoam", 1.0, 0.0), "mps": make_solver("mps", 1.2, 0.010)}
+    solvers = {"openfoam": impact_solver("openfoam", 1.0, 0.0), "mps": impact_solver("mps", 1.2, 0.010)}
     monkeypatch.setattr(runner, "get_solver", lambda name: solvers[name])
     case = load_case("case1").with_end_time(6.0)
     for name in solvers:
@@ -208,19 +184,8 @@ def test_a_planted_experiment_gives_exact_impulse_rise_time_sprague_geers_and_ti
     case = load_case(planted_case_file("planted", "planted_source"))
     scale, shift = 1.3, 0.006  # the solver: every pulse 30 % higher and 6 ms late
 
-    class Planted(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
-
-        def run(self, case, settings, run_dir, progress):
-            times = run_dir.sampler.times
-            run_dir.sampler.push_series(times, planted_pressure(times, scale, shift)[:, None])
-            return SolverResult(steps=len(times), counts={"cells": 1})
-
-    Planted.name = "mps"
-    monkeypatch.setattr(runner, "get_solver", lambda name: Planted())
+    planted = series_solver("mps", lambda times: planted_pressure(times, scale, shift))
+    monkeypatch.setattr(runner, "get_solver", lambda name: planted())
     runner.run_case(case, "mps", runs_root=tmp_path / "runs", show_progress=False)
     pc = compare_case(case, runs_root=tmp_path / "runs").probes[0]
     assert pc.reference_kind == "experiment"

@@ -14,8 +14,10 @@ from workbench.compare.convergence import (DIVERGENT, MONOTONIC, OSCILLATORY, OS
                                            run_convergence_study)
 from workbench.errors import InputError
 from workbench.model.case import load_case
-from workbench.solvers.base import Solver, SolverResult
+from workbench.solvers.base import SolverResult
 from workbench.report.figures import convergence_figure
+
+from helpers import SeriesSolver
 
 
 def test_celik_table_1_example():
@@ -77,24 +79,22 @@ def _peak_scale(h: float) -> float:
 
 
 def test_the_study_runs_three_grids_reuses_them_and_finds_the_planted_order(monkeypatch, tmp_path):
-    class Grid(Solver):
+    class Grid(SeriesSolver):
+        name = "levelset"
         settings_help = {"resolution": "spacing"}
+        spacing = 0.02
 
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
-
-        def run(self, case, settings, run_dir, progress):
-            t = run_dir.sampler.times
+        def pressure(self, t, settings):
             s = _peak_scale(settings["resolution"])
-            p = 200 + sum(s * a * np.exp(-0.5 * ((t - tk) / 0.004) ** 2) for tk, a in IMPACTS)
-            run_dir.sampler.push_series(t, np.column_stack([p] * len(case.probes)))
+            return 200 + sum(s * a * np.exp(-0.5 * ((t - tk) / 0.004) ** 2) for tk, a in IMPACTS)
+
+        def result(self, t, settings):
             return SolverResult(steps=len(t), counts={"cells": int(1 / settings["resolution"])},
                                 resolution=settings["resolution"])
 
     import workbench.solvers.registry as registry
     from workbench.compare.case_compare import latest_runs
 
-    Grid.name = "levelset"
     monkeypatch.setattr(runner, "get_solver", lambda name: Grid())
     monkeypatch.setattr(registry, "get_solver", lambda name: Grid())
     case = load_case("case1").with_end_time(4.0)
@@ -142,21 +142,25 @@ def test_a_case_without_impacts_studies_its_free_sloshing_period(monkeypatch, tm
     def period(h):
         return base_period * (1.0 + 30.0 * h ** 2)
 
-    class Sloshing(Solver):
+    def wave(t, h):
+        return np.exp(-0.05 * t) * np.sin(2 * np.pi * t / period(h))
+
+    class Sloshing(SeriesSolver):
+        name = "mps"
         settings_help = {"resolution": "spacing"}
+        spacing = 0.02
 
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
+        def pressure(self, t, settings):
+            return 1000 + 50 * wave(t, settings["resolution"])
 
-        def run(self, case, settings, run_dir, progress):
+        def after_run(self, case, settings, run_dir):
             t = run_dir.sampler.times
-            wave = np.exp(-0.05 * t) * np.sin(2 * np.pi * t / period(settings["resolution"]))
-            run_dir.sampler.push_series(t, np.column_stack([1000 + 50 * wave] * len(case.probes)))
-            run_dir.write_table("centre_of_mass.csv", pd.DataFrame({"t": t, "x_m": 0.5 + 0.01 * wave,
-                                                                    "y_m": 0.05 + 0 * t}))
+            centre = pd.DataFrame({"t": t, "x_m": 0.5 + 0.01 * wave(t, settings["resolution"]), "y_m": 0.05 + 0 * t})
+            run_dir.write_table("centre_of_mass.csv", centre)
+
+        def result(self, t, settings):
             return SolverResult(steps=len(t), counts={"particles": 1}, resolution=settings["resolution"])
 
-    Sloshing.name = "mps"
     monkeypatch.setattr(runner, "get_solver", lambda name: Sloshing())
     case = CHECKS["free_sloshing"].case()
     hs = [0.01, 0.015, 0.0225]

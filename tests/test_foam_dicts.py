@@ -20,7 +20,7 @@ from workbench.solvers.foam.solver import OpenFOAMSolver
 from workbench.model.motion import TankMotion
 
 from workbench.errors import InputError
-from test_foam_render import ROLL, SWAY, make_case
+from helpers import ROLL, SWAY, make_case, table_case
 
 pytestmark = pytest.mark.openfoam
 
@@ -149,8 +149,6 @@ def test_tank_frame_body_force_is_motion_py_at_every_point(tmp_path, motion):
     it, is motion.py's tank-frame body force everywhere in the tank to round-off (a roll, a sway
     forced into the tank frame, a table that translates and rotates from off rest)."""
     if motion == "table":
-        from test_foam_motion import table_case
-
         case = table_case(tmp_path)
         settings = OpenFOAMSolver().resolve_settings(case, {"resolution": 0.02, "max_courant": 0.4})
         d = tmp_path / "case"

@@ -14,16 +14,11 @@ from workbench.solvers.foam.readback import time_directory
 from workbench.solvers.foam.foamfile import read_foam_list
 from workbench.solvers.foam.solver import mesh_motion_check
 
-from test_foam_render import ROLL, SWAY, make_case
+from helpers import ROLL, SWAY, make_case, table_case
 
 pytestmark = pytest.mark.openfoam
 
 TIMES = [0.1, 0.37, 0.5]
-
-
-def write_table(path, t, x, y, theta_deg):
-    rows = "\n".join(f"{a:.12g},{b:.12g},{c:.12g},{d:.12g}" for a, b, c, d in zip(t, x, y, theta_deg))
-    path.write_text("t_s,x_m,y_m,theta_deg\n" + rows + "\n")
 
 
 @pytest.mark.parametrize("motion", [SWAY, ROLL], ids=["sway", "roll"])
@@ -32,22 +27,6 @@ def test_mesh_follows_motion_module(tmp_path, motion):
     errors = mesh_motion_check(case, tmp_path / "foam", TIMES)
     assert set(errors) == set(TIMES)
     assert max(errors.values()) < 1e-6, errors
-
-
-def table_case(tmp_path):
-    """A table motion that translates and rotates about an off-corner pivot (0.3, 0.1) and does
-    not start at rest (2 degrees and 1 cm at t = 0); 1 m x 0.5 m tank, 0.9 s."""
-    from workbench.model.case import case_from_dict
-
-    t = np.arange(0.0, 1.0001, 0.02)
-    write_table(tmp_path / "table.csv", t, 0.05 * np.sin(3 * t) + 0.01, 0.02 * (1 - np.cos(2 * t)),
-                5 * np.sin(2 * t) + 2.0)
-    raw = {"name": "tab", "tank": {"length": 1.0, "height": 0.5},
-           "fluid": {"density": 1000.0, "kinematic_viscosity": 1e-6}, "water": {"depth": 0.1},
-           "motion": {"type": "table", "table": "table.csv", "pivot": [0.3, 0.1]},
-           "probes": [{"name": "P1", "x": 0.0, "y": 0.05}],
-           "run": {"end_time": 0.9, "probe_interval": 0.001}}
-    return case_from_dict(raw, tmp_path / "tab.toml")
 
 
 def test_table_with_translation_not_starting_at_rest(tmp_path):

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from workbench.model.case import case_from_dict, load_case
+from workbench.model.case import load_case
 from workbench.errors import InputError
 from workbench.solvers.foam import readback
 from workbench.solvers.foam.foamfile import foam_number, foam_vector, read_foam_list
@@ -22,24 +22,7 @@ from workbench.solvers.foam.render import render_case
 from workbench.solvers.foam.solver import OpenFOAMSolver
 from workbench.model.motion import TankMotion
 
-
-def make_case(motion: dict, water: dict | None = None, probes=None, tank=(1.0, 0.5), end_time=0.5,
-              snapshots=(0.25,)):
-    raw = {
-        "name": "unit", "gravity": 9.81,
-        "tank": {"length": tank[0], "height": tank[1]},
-        "fluid": {"density": 1000.0, "kinematic_viscosity": 1e-6},
-        "water": water or {"depth": 0.13},
-        "motion": motion,
-        "probes": probes or [{"name": "P1", "x": 0.0, "y": 0.05}, {"name": "P2", "x": tank[0], "y": 0.033},
-                             {"name": "B", "x": 0.4, "y": 0.0}, {"name": "T", "x": 0.61, "y": tank[1]}],
-        "run": {"end_time": end_time, "probe_interval": 0.001, "snapshot_times": list(snapshots)},
-    }
-    return case_from_dict(raw, None)
-
-
-SWAY = {"type": "sway", "amplitude": 0.04, "period": 1.3}
-ROLL = {"type": "roll", "amplitude": 6.0, "period": 1.6, "pivot": [0.5, 0.1]}
+from helpers import ROLL, SWAY, make_case
 
 
 def test_foam_number_round_trips_exactly():

@@ -25,7 +25,7 @@ from workbench.rundir.directory import load_run
 from workbench.execution.runner import run_case
 from workbench.rundir.snapshots import read_surface
 
-from test_foam_render import ROLL, make_case
+from helpers import ROLL, make_case
 
 pytestmark = pytest.mark.openfoam
 

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import FREE_SLOSHING_SPACING, dam_break_front, free_sloshing_case
 from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_FRONT_TOLERANCE, MARTIN_MOYCE_N2_2, write_dam_break_case
-from test_mps_physics import FREE_SLOSHING_SPACING, _free_sloshing_case, dam_break_front
 from workbench.execution.runner import run_case
 from workbench.model.case import BUILTIN_DIR, case_from_dict, load_case
 from workbench.model.theory import natural_periods
@@ -89,7 +89,7 @@ def test_enhanced_hydrostatic_tank_at_rest_three_seconds(runs_root):
 
 
 def _free_sloshing_period(runs_root, tmp_path, spacing: float) -> dict:
-    case = _free_sloshing_case(tmp_path, 7.5)
+    case = free_sloshing_case(tmp_path, 7.5)
     rec = run_case(case, SOLVER, {"resolution": spacing}, runs_root=runs_root, show_progress=False).record
     assert rec.complete
     centre = pd.read_csv(rec.path / "centre_of_mass.csv")

@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import math
 import tomllib
-from pathlib import Path
 
-import meshio
 import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import FREE_SLOSHING_SPACING, dam_break_front, free_sloshing_case
 from published import DAM_BREAK_WIDTH, MARTIN_MOYCE_FRONT_TOLERANCE, MARTIN_MOYCE_N2_2, write_dam_break_case
 from workbench.model.case import BUILTIN_DIR, case_from_dict, load_case
 from workbench.signals.measures import high_frequency_share, oscillation_period
@@ -129,56 +128,11 @@ def test_present_scheme_has_less_high_frequency_pressure_than_traditional(runs_r
     assert shares["mps-enhanced"] < 0.5 * shares["mps-traditional"], shares
 
 
-FREE_SLOSHING = """
-name = "free_sloshing"
-description = "case1's tank and layer; a 10 mm sway step over 0.5 s, then free sloshing"
-[tank]
-length = 1.2
-height = 0.6
-[fluid]
-density = 998.2
-kinematic_viscosity = 1.0e-6
-[water]
-depth = 0.12
-[motion]
-type = "table"
-table = "step.csv"
-PROBES
-[run]
-end_time = END
-probe_interval = 0.001
-"""
-
-#: wall probes on each side (the mode-1 signal is the mean of the left ones minus the right ones)
-SLOSH_PROBE_HEIGHTS = (0.02, 0.04, 0.06, 0.08)
-
-
-def _free_sloshing_case(tmp_path: Path, end_time: float, amp: float = 0.01):
-    """A smooth motion table: x = A (1 - cos(pi t / tau)) / 2 for t < tau, then A; tau = 0.5 s.
-
-    A = 10 mm gives a first-mode wave of about 4 mm (3 % of the depth: linear). Wall probes at four
-    heights on each side are kept for a look at the pressures (left minus right: ~ 80 Pa of mode 1
-    under ~ 300 Pa of particle noise); the period comes from the centre of mass."""
-    t = np.arange(0.0, end_time + 0.05, 0.01)
-    tau = 0.5
-    x = np.where(t < tau, 0.5 * amp * (1 - np.cos(np.pi * t / tau)), amp)
-    (tmp_path / "step.csv").write_text("t_s,x_m,y_m,theta_deg\n" + "".join(f"{a:.4f},{b:.8f},0,0\n" for a, b in zip(t, x)))
-    probes = "".join(f'[[probes]]\nname = "{side}{k}"\nx = {x0}\ny = {y}\n'
-                     for side, x0 in (("left", 0.0), ("right", 1.2)) for k, y in enumerate(SLOSH_PROBE_HEIGHTS))
-    path = tmp_path / "free.toml"
-    path.write_text(FREE_SLOSHING.replace("END", str(end_time)).replace("PROBES", probes))
-    return load_case(path)
-
-
 def test_dominant_period_of_a_noisy_decaying_sinusoid():
     rng = np.random.default_rng(1)
     t = np.arange(0.8, 7.5, 0.001)
     signal = 80 * np.exp(-0.1 * t) * np.sin(2 * np.pi * t / 2.248 + 0.3) + rng.normal(0, 300, len(t))
     assert oscillation_period(t, signal, band=(0.2, 1.0))["period"] == pytest.approx(2.248, rel=0.01)
-
-
-#: spacing of the free-sloshing validation run (20 particle rows in the depth)
-FREE_SLOSHING_SPACING = 0.006
 
 
 @pytest.mark.validate
@@ -196,7 +150,7 @@ def test_present_scheme_as_printed_sloshes_too_fast_by_its_pressure_proportional
     ~ 80 Pa of mode 1 under ~ 300 Pa of particle noise, and a fit to it explained as little as 3 %
     of its variance; the centre of mass is the mean of all fluid particles (fit: 95 % or more).
     validate-marked: about 10 000 steps at 6 mm."""
-    case = _free_sloshing_case(tmp_path, 7.5)
+    case = free_sloshing_case(tmp_path, 7.5)
     rec = run_case(case, "mps", {"resolution": FREE_SLOSHING_SPACING}, runs_root=runs_root,
                    show_progress=False).record
     assert rec.complete
@@ -210,12 +164,6 @@ def test_present_scheme_as_printed_sloshes_too_fast_by_its_pressure_proportional
 
 
 # Martin & Moyce (1952) n^2 = 2 surge front, with its source: tests/published.py
-
-def dam_break_front(run_path: Path, t: float) -> float:
-    mesh = meshio.read(run_path / "snapshots" / f"particles_t{t:.4f}.vtu")
-    fluid = mesh.point_data["type"] == 0
-    return float(mesh.points[fluid, 0].max())
-
 
 @pytest.mark.validate
 def test_dam_break_surge_front_follows_martin_and_moyce(runs_root, tmp_path):

@@ -18,7 +18,8 @@ from workbench.errors import InputError
 from workbench.experiment import load_experiment
 from workbench.model.case import load_case
 from workbench.rundir.directory import ProbeSampler, interval_maxima
-from workbench.solvers.base import Solver, SolverResult
+
+from helpers import SeriesSolver, series_solver
 
 SPHERIC = Path(__file__).resolve().parents[1] / "workbench" / "cases" / "data" / "spheric_test10"
 REGISTER_FILE = SPHERIC / "repeatability" / "Water_4first_peak_lateral_impact_tto_0_85_H93_B1X.txt"
@@ -208,20 +209,16 @@ def _pulses(t, heights, width=0.02):
 def _planted_solver(heights, spike_offset: float):
     """A solver whose pulses peak ``spike_offset`` s after a sample time: the sample misses the top."""
 
-    class Planted(Solver):
-        settings_help = {"resolution": "unused"}
-
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.01}
+    class Planted(SeriesSolver):
+        name = "mps"
 
         def run(self, case, settings, run_dir, progress):
             t = np.sort(np.concatenate([run_dir.sampler.times, np.array(IMPACT_TIMES) + spike_offset]))
             p = _pulses(t - spike_offset, heights, width=0.0015)
             for ti, pi in zip(t, p):
                 run_dir.sampler.push(ti, [pi])
-            return SolverResult(steps=len(t), counts={"cells": 1})
+            return self.result(t, settings)
 
-    Planted.name = "mps"
     return Planted
 
 
@@ -283,7 +280,7 @@ def own_register_percentiles(run_dir: Path, register_file: Path, impact_times, p
     return out
 
 
-def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_path, monkeypatch, series_solver):
+def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_path, monkeypatch):
     from workbench.report import build_report
 
     case = load_case("spheric10")
@@ -312,7 +309,7 @@ def test_report_percentiles_agree_with_an_independent_reading_of_the_files(tmp_p
 
 
 def test_a_register_without_a_curve_scores_every_solver_the_reference_solver_too(tmp_path, monkeypatch,
-                                                                                 planted_case_file, series_solver):
+                                                                                 planted_case_file):
     """A source of a register alone: the impacts are the reference solver's, and every solver, the
     reference included, is scored against the register."""
     source = REGISTER_SOURCE.split("[[curve]]\nfile = \"p1.csv\"")[0] + REGISTER_SOURCE.split(

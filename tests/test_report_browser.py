@@ -24,7 +24,8 @@ import workbench.execution.runner as runner
 from workbench.model.case import load_case
 from workbench.report import build_report
 from workbench.rundir.snapshots import write_surface
-from workbench.solvers.base import Solver, SolverResult
+
+from helpers import impact_series, series_solver
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars"]
@@ -37,11 +38,6 @@ def _chromium() -> str | None:
         if path:
             return path
     return None
-
-
-def _signal(t, scale, shift):
-    quiet = 400 + 150 * np.sin(2 * np.pi * t / 1.7)
-    return quiet + sum(scale * a * np.exp(-0.5 * ((t - tk - shift) / 0.004) ** 2) for tk, a in IMPACTS)
 
 
 def _write_fields(run_dir, case, t, kind):
@@ -71,22 +67,13 @@ def _write_fields(run_dir, case, t, kind):
 
 
 def _solver(name, scale, shift, kind):
-    class Synthetic(Solver):
-        settings_help = {"resolution": "unused"}
+    def fields(self, case, settings, run_dir):
+        for ts in case.run.snapshot_times:
+            if kind:
+                _write_fields(run_dir, case, ts, kind)
 
-        def default_settings(self, case, profile="default"):
-            return {"resolution": 0.02}
-
-        def run(self, case, settings, run_dir, progress):
-            t = run_dir.sampler.times
-            run_dir.sampler.push_series(t, np.column_stack([_signal(t, scale, shift)] * len(case.probes)))
-            for ts in case.run.snapshot_times:
-                if kind:
-                    _write_fields(run_dir, case, ts, kind)
-            return SolverResult(steps=len(t), counts={"fluid_particles": 990, "wall_particles": 300})
-
-    Synthetic.name = name
-    return Synthetic()
+    return series_solver(name, lambda t: impact_series(t, scale, shift, IMPACTS, quiet=(400.0, 150.0)), spacing=0.02,
+                         counts={"fluid_particles": 990, "wall_particles": 300}, after_run=fields)()
 
 
 @pytest.fixture(scope="module")

@@ -10,11 +10,11 @@ import workbench.execution.runner as runner
 from workbench.model.case import load_case
 from workbench.report import build_report
 
-from test_compare import make_solver
+from helpers import impact_solver
 
 
 def test_a_broken_run_or_snapshot_is_a_note_and_the_report_is_still_written(monkeypatch, tmp_path):
-    solvers = {"openfoam": make_solver("openfoam", 1.0, 0.0), "mps": make_solver("mps", 1.2, 0.01)}
+    solvers = {"openfoam": impact_solver("openfoam", 1.0, 0.0), "mps": impact_solver("mps", 1.2, 0.01)}
     monkeypatch.setattr(runner, "get_solver", lambda name: solvers[name])
     good = load_case("case1").with_end_time(3.0)
     good = replace(good, run=replace(good.run, snapshot_times=(2.0,)))

@@ -22,10 +22,11 @@ from workbench.model.theory import natural_periods
 from workbench.report.history import (check_verification_baseline, compare_with_baseline, write_baseline,
                                       write_verification_baseline)
 from workbench.rundir.directory import RunRecord
-from workbench.solvers.base import Solver
 from workbench.solvers.registry import get_solver
 from workbench.verification import CHECKS, verification_rows, verification_tasks
 from workbench.verification.published import martin_moyce_times
+
+from helpers import SeriesSolver
 
 ROOT = Path(__file__).parents[1]
 
@@ -73,12 +74,9 @@ def test_a_wrong_answer_is_a_red_row(tmp_path):
     assert row["passed"] is False and row["value"] == pytest.approx(10.0, rel=1e-3)
 
 
-class FailingSolver(Solver):
+class FailingSolver(SeriesSolver):
     name = "failing"
-    settings_help = {"resolution": "unused"}
-
-    def default_settings(self, case, profile="default"):
-        return {"resolution": 0.05}
+    spacing = 0.05
 
     def run(self, case, settings, run_dir, progress):
         run_dir.sampler.push(0.0, [0.0] * len(case.probes))
