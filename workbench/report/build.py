@@ -338,7 +338,7 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
 
     drift = verification_drift(verification, profile or "default", baseline_dir)
 
-    from .verdict import THRESHOLD_TEXT, case_verdict, verdict_figure
+    from .verdict import THRESHOLD_TEXT, case_verdict, verdict_figures
 
     verdicts = [case_verdict(c, verification) for c in comparisons]
     live = False
@@ -354,7 +354,8 @@ def build_report(cases: list[Case], out_dir: Path, runs_root: Path | None = None
     tmp_pdf = out_dir / ".report.pdf.tmp"
     with PdfPages(tmp_pdf) as pdf:
         sink = _FigureSink(out_dir, pdf)
-        sink.figure_page(verdict_figure(verdicts), "verdict")
+        for k, page in enumerate(verdict_figures(verdicts), 1):  # as many pages as the verdict takes
+            sink.figure_page(page, "verdict" if k == 1 else f"verdict_{k}")
         contexts = []
         for c in comparisons:
             try:

@@ -1,5 +1,6 @@
 """The verdict page: per case and solver, a few figures coloured against stated thresholds, and one
-plain sentence per solver. It opens the HTML report and is the first page of the PDF.
+plain sentence per solver. It opens the HTML report and is the first page of the PDF (the first
+pages, as many as it takes).
 
 The figures pool every matched impact over the case's probes (against the experiment where the case
 has one, else against the reference solver). The thresholds are a reading aid, not a pass mark: a
@@ -223,68 +224,131 @@ def _num(v, digits: int) -> str:
     return "-" if v is None else f"{v:.{digits}g}"
 
 
-def verdict_figure(verdicts: list[dict[str, Any]]):
-    """The verdict page of the PDF: the coloured tables and the sentences, on one A4 page."""
-    import matplotlib.pyplot as plt
+#: the PDF's verdict pages: A4, the body between these heights (figure fractions)
+PAGE_SIZE = (8.27, 11.69)
+PAGE_TOP, PAGE_BOTTOM = 0.97, 0.04
+VERDICT_TITLE = "Verdict: how close each solver is to the reference"
+_COLOURS = {"pass": "#d8f0d8", "warn": "#fbe9c0", "fail": "#f6c9c9", "na": "#f2f2f2"}
+_COLUMNS = ["solver", "impacts matched", "mean peak ratio", "mean |timing| ms", "mean |impulse err| %", "SG C",
+            "verification"]
+_ROW = 0.018  # the height of one table row
+_LINE = 0.0105  # the height of one line of a sentence
 
-    colours = {"pass": "#d8f0d8", "warn": "#fbe9c0", "fail": "#f6c9c9", "na": "#f2f2f2"}
-    fig = plt.figure(figsize=(8.27, 11.69))
-    y = 0.97
-    fig.text(0.05, y, "Verdict: how close each solver is to the reference", fontsize=13, weight="bold", va="top")
-    y -= 0.03
+
+class _Pages:
+    """The verdict laid out from the top down on as many A4 pages as it needs: a block that does not
+    fit below the last one starts a new page, headed "continued", and the heading of the section it
+    breaks is repeated there, "(continued)"; a table that does not fit goes on over the next page
+    under its column labels again."""
+
+    def __init__(self):
+        self.figures = []
+        self.section = None  # the heading of the section being drawn
+        self._new_page()
+
+    def _new_page(self):
+        import matplotlib.pyplot as plt
+
+        self.fig = plt.figure(figsize=PAGE_SIZE)
+        self.figures.append(self.fig)
+        first = len(self.figures) == 1
+        self.fig.text(0.05, PAGE_TOP, VERDICT_TITLE + ("" if first else " (continued)"), fontsize=13 if first else 11,
+                      weight="bold", va="top")
+        self.y = PAGE_TOP - 0.03
+        self.fresh = True  # nothing below the header yet: a block taller than a page is drawn anyway
+        if self.section:
+            self._heading(self.section + " (continued)")
+
+    def _room(self, height: float) -> None:
+        """Start a new page unless ``height`` fits below what is drawn."""
+        if self.y - height < PAGE_BOTTOM and not self.fresh:
+            self._new_page()
+
+    def _heading(self, text: str) -> None:
+        self.fig.text(0.05, self.y, text, fontsize=9, weight="bold", va="top")
+        self.y -= 0.013
+
+    def heading(self, text: str, keep: float) -> None:
+        """A section's heading, on a new page unless ``keep`` more fits below it (a heading is not
+        left alone at the foot of a page)."""
+        self.section = None
+        self._room(0.013 + keep)
+        self._heading(text)
+        self.section = text
+        self.fresh = False
+
+    def text(self, text: str, height: float, x: float = 0.06, **style) -> None:
+        self._room(height)
+        self.fig.text(x, self.y, text, va="top", **style)
+        self.y -= height
+        self.fresh = False
+
+    def sentences(self, sentences: list[str]) -> None:
+        for sentence in sentences:
+            text = textwrap.fill(sentence, 140, subsequent_indent="    ")
+            self.text(text, _LINE * (text.count("\n") + 1) + 0.003, fontsize=6)
+
+    def table(self, labels, cells, colours, row: float, fontsize: float) -> None:
+        """The rows ``cells`` under ``labels``, as many on a page as fit (at least two, or the last one)."""
+        while cells:
+            fits = int((self.y - PAGE_BOTTOM) / row + 1e-9) - 1  # the rows below the column labels
+            if fits < min(2, len(cells)) and not self.fresh:
+                self._new_page()
+                continue
+            n = max(1, min(fits, len(cells)))
+            height = row * (n + 1)
+            ax = self.fig.add_axes([0.05, self.y - height, 0.9, height])
+            ax.axis("off")
+            table = ax.table(cellText=cells[:n], colLabels=labels, cellColours=colours[:n], loc="upper left",
+                             cellLoc="center", bbox=[0, 0, 1, 1])
+            table.auto_set_font_size(False)
+            table.set_fontsize(fontsize)
+            self.y -= height + 0.008
+            self.fresh = False
+            cells, colours = cells[n:], colours[n:]
+
+    def gap(self, height: float) -> None:
+        self.y -= height
+
+
+def verdict_figures(verdicts: list[dict[str, Any]]) -> list:
+    """The verdict pages of the PDF: the coloured tables and the sentences, on as many A4 pages as
+    they take, each page after the first headed "continued" and every page numbered when there are
+    several (the HTML shows the same verdict on one page)."""
+    pages = _Pages()
     legend = textwrap.fill("Colours: " + "; ".join(THRESHOLD_TEXT) + ". A reading aid, not a pass mark. "
                            "Against a register of repeated experiments: P = the percentile of the solver's own largest "
                            "pressure among the repetitions, green inside their central 95 % (2.5-97.5 %), red outside. "
                            "Every figure is in metrics.json.", 150)
-    fig.text(0.05, y, legend, fontsize=6, va="top")
-    y -= 0.012 * (legend.count("\n") + 1) + 0.02
-    columns = ["solver", "impacts matched", "mean peak ratio", "mean |timing| ms", "mean |impulse err| %",
-               "SG C", "verification"]
+    pages.text(legend, 0.012 * (legend.count("\n") + 1) + 0.02, fontsize=6, x=0.05)
     for v in verdicts:
         reg = v.get("register")
         if reg is not None and reg["rows"]:
-            fig.text(0.05, y, f"{v['case']}: against the experiment's own scatter, {reg['what']}", fontsize=9,
-                     weight="bold", va="top")
-            y -= 0.012
             two_lines = any(c.get("members") for r in reg["rows"] for c in r["cells"])
-            height = 0.018 * (1 + len(reg["rows"]) * (1.7 if two_lines else 1.0))
-            ax = fig.add_axes([0.05, y - height, 0.9, height])
-            ax.axis("off")
+            row = _ROW * (1.7 if two_lines else 1.0)
+            heading = f"{v['case']}: against the experiment's own scatter, {reg['what']}"
+            pages.heading(heading, keep=row * (1 + min(2, len(reg["rows"]))))
             cells = [[r["solver"], r["band"]["text"]] + [c["text"] + (f"\n{c['members']}" if c.get("members") else "")
                                                          for c in r["cells"]] for r in reg["rows"]]
-            colours_ = [["white", colours[r["band"]["cls"]]] + [colours[c["cls"]] for c in r["cells"]]
-                        for r in reg["rows"]]
-            table = ax.table(cellText=cells, colLabels=["solver", "inside 95 % band"] + reg["columns"],
-                             cellColours=colours_, loc="upper left", cellLoc="center", bbox=[0, 0, 1, 1])
-            table.auto_set_font_size(False)
-            table.set_fontsize(6)
-            y -= height + 0.008
-            for sentence in reg["sentences"]:
-                text = textwrap.fill(sentence, 140, subsequent_indent="    ")
-                fig.text(0.06, y, text, fontsize=6, va="top")
-                y -= 0.0105 * (text.count("\n") + 1) + 0.003
-            y -= 0.008
-        fig.text(0.05, y, f"{v['case']} against the single packaged record (timing, impulse, SG: only a time series "
-                 "has them)" if reg is not None else f"{v['case']} (against {v['reference']})", fontsize=9,
-                 weight="bold", va="top")
-        y -= 0.012
-        n = len(v["rows"])
-        height = 0.018 * (n + 1)
-        if n:
-            ax = fig.add_axes([0.05, y - height, 0.9, height])
-            ax.axis("off")
+            colours = [["white", _COLOURS[r["band"]["cls"]]] + [_COLOURS[c["cls"]] for c in r["cells"]]
+                       for r in reg["rows"]]
+            pages.table(["solver", "inside 95 % band"] + reg["columns"], cells, colours, row, 6)
+            pages.sentences(reg["sentences"])
+            pages.gap(0.008)
+        heading = (f"{v['case']} against the single packaged record (timing, impulse, SG: only a time series has them)"
+                   if reg is not None else f"{v['case']} (against {v['reference']})")
+        if v["rows"]:
+            pages.heading(heading, keep=_ROW * (1 + min(2, len(v["rows"]))))
             cells = [[r["solver"]] + [c["text"] for c in r["cells"]] for r in v["rows"]]
-            colours_ = [["white"] + [colours[c["cls"]] for c in r["cells"]] for r in v["rows"]]
-            table = ax.table(cellText=cells, colLabels=columns, cellColours=colours_, loc="upper left",
-                             cellLoc="center", bbox=[0, 0, 1, 1])
-            table.auto_set_font_size(False)
-            table.set_fontsize(6.5)
-        y -= height + 0.008
-        for sentence in v["sentences"] + ([v["closest"]] if v["closest"] else []):
-            text = textwrap.fill(sentence, 140, subsequent_indent="    ")
-            fig.text(0.06, y, text, fontsize=6, va="top")
-            y -= 0.0105 * (text.count("\n") + 1) + 0.003
-        y -= 0.012
-        if y < 0.08:
-            break
-    return fig
+            colours = [["white"] + [_COLOURS[c["cls"]] for c in r["cells"]] for r in v["rows"]]
+            pages.table(_COLUMNS, cells, colours, _ROW, 6.5)
+        else:
+            pages.heading(heading, keep=_LINE)
+            pages.text("No solver run to compare.", _LINE + 0.003, fontsize=6)
+        pages.sentences(v["sentences"] + ([v["closest"]] if v["closest"] else []))
+        pages.gap(0.012)
+    n = len(pages.figures)
+    if n > 1:
+        for k, fig in enumerate(pages.figures, 1):
+            fig.text(0.95, PAGE_TOP, f"page {k} of {n}", fontsize=7, ha="right", va="top", color="0.3")
+    return pages.figures
