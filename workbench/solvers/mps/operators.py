@@ -144,6 +144,36 @@ def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, co
 
 
 @njit(cache=True, parallel=True)
+def number_density_and_laplacian_of_vector(pos, field, start, nbr, n_rows, n_fluid, re, re_laplacian, kernel,
+                                           coefficient, n_out, laplacian_out,
+                                           laplacian=EQ8):  # Eq. (7); Eq. (8) / Khayyer & Gotoh (2010) HL
+    """:func:`number_density` over rows i < ``n_rows`` and :func:`laplacian_of_vector` over the fluid rows
+    i < ``n_fluid``, in one pass over one list: for a scheme whose Laplacian radius is that of the number
+    density (``mps-enhanced``: the HL at 2.1 l0) the short and the long list are the same list, and
+    both sums of the explicit stage read the same neighbours at the same positions r^k. Every term is
+    the same expression in the same order as in the two separate operators, so the results are the
+    same to the last bit (tests/test_mps_operators.py); it saves one pass over the list per step."""
+    for i in prange(n_rows):
+        n = 0.0
+        sx = 0.0
+        sy = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r = np.sqrt(dx * dx + dy * dy)
+            n += weight(r, re, kernel)
+            if i < n_fluid:
+                w = laplacian_weight(r, re_laplacian, kernel, laplacian)
+                sx += (field[j, 0] - field[i, 0]) * w
+                sy += (field[j, 1] - field[i, 1]) * w
+        n_out[i] = n
+        if i < n_fluid:
+            laplacian_out[i, 0] = coefficient * sx
+            laplacian_out[i, 1] = coefficient * sy
+
+
+@njit(cache=True, parallel=True)
 def laplacian_of_scalar(pos, phi, kind, start, nbr, n_rows, re_laplacian, kernel, coefficient, out,
                         laplacian=EQ8):  # Eq. (8); Khayyer & Gotoh (2010) HL
     """Eq. (8) (or the HL, ``laplacian``) for a scalar over non-dummy neighbours (what the pressure
@@ -468,6 +498,60 @@ def collision_velocity_change(pos, vel, kind, start, nbr, n_fluid, distance, res
         dv[i, 0] = ax
         dv[i, 1] = ay
     return hits.sum()
+
+
+# ---- bookkeeping of the step (no model: the time-step rule's speeds, the state check, dummy pressure) --
+
+
+@njit(cache=True)
+def fluid_speeds(vel, n_fluid, out):
+    """|u_i| of the fluid particles, sqrt(u^2 + v^2) (the same bits as NumPy's row sums); returns the
+    largest (what the Courant rule of the time step reads)."""
+    largest = 0.0
+    for i in range(n_fluid):
+        s = np.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+        out[i] = s
+        if s > largest:
+            largest = s
+    return largest
+
+
+@njit(cache=True)
+def state_problems(pos, vel, p, n_fluid, x0, y0, x1, y1):
+    """(fluid particles with a non-finite position or velocity, whether any pressure is non-finite,
+    fluid particles outside [x0, x1] x [y0, y1], the first of them or -1): the per-step check in one pass."""
+    bad = 0
+    for i in range(n_fluid):
+        if not (np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1]) and np.isfinite(vel[i, 0])
+                and np.isfinite(vel[i, 1])):
+            bad += 1
+    bad_pressure = False
+    for i in range(p.shape[0]):
+        if not np.isfinite(p[i]):
+            bad_pressure = True
+            break
+    out = 0
+    first = -1
+    for i in range(n_fluid):
+        if pos[i, 0] < x0 or pos[i, 0] > x1 or pos[i, 1] < y0 or pos[i, 1] > y1:
+            if first < 0:
+                first = i
+            out += 1
+    return bad, bad_pressure, out, first
+
+
+@njit(cache=True)
+def extrapolate_dummy_pressure(pos, p, surface, dummy_idx, dummy_wall, force, rho):
+    """p_d = max(p_w + rho f . (r_d - r_w), 0) behind a wet wall particle w, 0 behind a dry one
+    (``force``: one row for a uniform body force, else one per dummy particle); the NumPy expression
+    of :meth:`Simulation.dummy_pressure` term by term, in one loop."""
+    uniform = force.shape[0] == 1
+    for m in range(dummy_idx.shape[0]):
+        d = dummy_idx[m]
+        w = dummy_wall[m]
+        f = 0 if uniform else m
+        dp = rho * ((pos[d, 0] - pos[w, 0]) * force[f, 0] + (pos[d, 1] - pos[w, 1]) * force[f, 1])
+        p[d] = max(p[w] + dp, 0.0) if not surface[w] else 0.0
 
 
 # ---- the enhanced scheme (docs/mps.md, "mps-enhanced": every formula with its source) ---------------

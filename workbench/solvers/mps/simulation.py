@@ -90,6 +90,7 @@ class Simulation:
         self.wet = np.zeros(self.n_rows, np.bool_)
         self.viscous = np.zeros((self.n_fluid, 2))
         self.collision_dv = np.zeros((self.n_fluid, 2))
+        self.speeds = np.zeros(self.n_fluid)  # |u| of the fluid particles (choose_dt)
         kernel = scheme.kernel_code
         self.laplacian = scheme.laplacian_code  # Eq. (8) or the HL of Khayyer & Gotoh (2010)
         self.lattice = lattice_constants(l0, settings["re_number_density"], settings["re_laplacian"], kernel,
@@ -111,6 +112,8 @@ class Simulation:
             walls_above_water_dry=bool(settings.get("walls_above_water_dry", False)))
         margin = (settings["wall_layers"] + settings["dummy_layers"] + 1) * l0
         length, height = case.tank.length, case.tank.height
+        #: the Laplacian's radius is the number density's (the enhanced scheme): the two lists are one
+        self.one_list = self.lattice.re_laplacian == self.lattice.re_density
         self.lists = VerletLists((-margin, -margin, length + margin, height + margin), self.n_rows, self.n_fluid,
                                  self.lattice.re_density, self.lattice.re_laplacian, settings["neighbour_skin"] * l0)
         self.ppe = PressureSolver(settings["ppe_tolerance"], settings["ppe_max_iterations"],
@@ -166,9 +169,8 @@ class Simulation:
             force = self.motion.body_force(self.pos[walls], t)
         else:
             force = self.motion.uniform_body_force(t)[None, :]
-        dp = self.rho * ((self.pos[self.dummy_idx] - self.pos[walls]) * force).sum(axis=1)
-        wet = ~self.surface[walls]
-        self.p[self.dummy_idx] = np.where(wet, np.maximum(self.p[walls] + dp, 0.0), 0.0)
+        operators.extrapolate_dummy_pressure(self.pos, self.p, self.surface, self.dummy_idx, walls,
+                                             np.ascontiguousarray(force, dtype=float), self.rho)
 
     def _full_tank_occupancy(self) -> np.ndarray:
         """Per row, the Laplacian-radius weight sum of a full tank: n0 of the Laplacian for fluid rows,
@@ -200,14 +202,23 @@ class Simulation:
     def explicit_step(self, t: float, dt: float) -> None:
         lattice, lists = self.lattice, self.lists
         self.n_previous, self.n_k = self.n_k, self.n_previous  # keep n^(k-1) for the ECS source
-        operators.number_density(self.pos, lists.short_start, lists.short_nbr, self.n_rows, lattice.re_density,
-                                 self.params.kernel, self.n_k)
         accel = self.body_force(t + 0.5 * dt)
-        if self.nu > 0.0:
+        if self.nu > 0.0 and self.one_list:  # n^k and the viscous term in one pass over the one list
+            operators.number_density_and_laplacian_of_vector(
+                self.pos, self.vel, lists.short_start, lists.short_nbr, self.n_rows, self.n_fluid, lattice.re_density,
+                lattice.re_laplacian, self.params.kernel, lattice.laplacian_coefficient, self.n_k, self.viscous,
+                self.laplacian)  # Eq. (7); Eq. (8) or HL
+            accel = accel + self.nu * self.viscous
+        elif self.nu > 0.0:
+            operators.number_density(self.pos, lists.short_start, lists.short_nbr, self.n_rows, lattice.re_density,
+                                     self.params.kernel, self.n_k)
             operators.laplacian_of_vector(self.pos, self.vel, lists.long_start, lists.long_nbr, self.n_fluid,
                                           lattice.re_laplacian, self.params.kernel, lattice.laplacian_coefficient,
                                           self.viscous, self.laplacian)  # Eq. (8) or HL
             accel = accel + self.nu * self.viscous
+        else:
+            operators.number_density(self.pos, lists.short_start, lists.short_nbr, self.n_rows, lattice.re_density,
+                                     self.params.kernel, self.n_k)
         self.vel[: self.n_fluid] += dt * accel
         self.pos[: self.n_fluid] += dt * self.vel[: self.n_fluid]
 
@@ -336,25 +347,22 @@ class Simulation:
 
     def check(self, t: float, step: int) -> None:
         fluid = self.pos[: self.n_fluid]
-        if not (np.isfinite(fluid).all() and np.isfinite(self.vel[: self.n_fluid]).all() and np.isfinite(self.p).all()):
-            bad = int(np.count_nonzero(~np.isfinite(fluid).all(axis=1) | ~np.isfinite(self.vel[: self.n_fluid]).all(axis=1)))
+        bad, bad_pressure, out, i = operators.state_problems(self.pos, self.vel, self.p, self.n_fluid, *self.bounds)
+        if bad or bad_pressure:
             raise SolverFailure(f"non-finite particle state ({bad} of {self.n_fluid} fluid particles)", time=t,
                                 step=step)
-        x0, y0, x1, y1 = self.bounds
-        out = (fluid[:, 0] < x0) | (fluid[:, 0] > x1) | (fluid[:, 1] < y0) | (fluid[:, 1] > y1)
-        if out.any():
-            i = int(np.flatnonzero(out)[0])
-            raise SolverFailure(f"{int(out.sum())} fluid particle(s) left the tank (first: #{i} at "
+        if out:
+            raise SolverFailure(f"{out} fluid particle(s) left the tank (first: #{i} at "
                                 f"({fluid[i, 0]:.4g}, {fluid[i, 1]:.4g}) m)", time=t, step=step)
 
     def choose_dt(self, t: float, next_event: float) -> float:
         settings = self.settings
-        umax = float(np.sqrt((self.vel[: self.n_fluid] ** 2).sum(axis=1).max())) if self.n_fluid else 0.0
+        speed = self.speeds
+        umax = float(operators.fluid_speeds(self.vel, self.n_fluid, speed)) if self.n_fluid else 0.0
         self.max_speed_seen = max(self.max_speed_seen, umax)
         window = min(int(t / self.speed_window), len(self.speed_by_window) - 1)
         self.speed_by_window[window] = max(self.speed_by_window[window], umax)
         if self.n_fluid:  # the bulk: 90th percentile of the fluid speed
-            speed = np.sqrt((self.vel[: self.n_fluid] ** 2).sum(axis=1))
             k = int(0.9 * (self.n_fluid - 1))
             p90 = float(np.partition(speed, k)[k])
             self.p90_by_window[window] = max(self.p90_by_window[window], p90)
