@@ -69,13 +69,19 @@ def velocity_divergence(pos, vel, start, nbr, n_rows, re, kernel, n0, out):
 
 @njit(cache=True, parallel=True)
 def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_surface_vector, with_divergence,
-                       with_rate, n_out, surface_norm_out, divergence_out, rate_out, wet_out):
+                       with_rate, n_out, surface_norm_out, divergence_out, rate_out, wet_out, pair_weights_out=None,
+                       re_laplacian=0.0, laplacian=EQ8):
     """One pass over the short list for what the step needs at the temporary positions:
     the number density n (Eq. (7)), |F| (Eq. (13)), the divergence <div u> and the number-density
     rate Dn/Dt (HS) when asked for, and whether a row has a fluid neighbour within re. Each sum is
     the same expression, over the same neighbours in the same order, as the separate operators
     (number_density, surface_vector_norm, velocity_divergence, number_density_rate,
-    mark_dry_walls): the results are identical (tests/test_mps_operators.py)."""
+    mark_dry_walls): the results are identical (tests/test_mps_operators.py).
+
+    With ``pair_weights_out`` (one entry per list entry; the enhanced scheme, whose Laplacian list
+    is this list) it also keeps each pair's Laplacian weight at these positions (Eq. (8) or the HL,
+    ``laplacian``, within ``re_laplacian``; -1 beyond it), what :func:`ppe_matrix_from_weights`
+    assembles the PPE from without a second pass over the positions."""
     for i in prange(n_rows):
         n = 0.0
         fx = 0.0
@@ -91,6 +97,8 @@ def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_
             r = np.sqrt(r2)
             w = weight(r, re, kernel)
             n += w
+            if pair_weights_out is not None:
+                pair_weights_out[k] = laplacian_weight(r, re_laplacian, kernel, laplacian) if r < re_laplacian else -1.0
             if r2 < re * re and r2 > 0.0:
                 if kind[j] == FLUID:
                     wet = True
@@ -341,6 +349,51 @@ def ppe_matrix(pos, kind, surface, start, nbr, n_rows, re_laplacian, kernel, coe
             if r >= re_laplacian:
                 continue
             w = laplacian_weight(r, re_laplacian, kernel, laplacian)
+            occupied += w
+            w *= coefficient
+            diag += w
+            if not surface[j]:
+                indices[m] = j
+                data[m] = -w
+                m += 1
+        if full_occupancy is not None and occupied < full_occupancy[i]:
+            diag += coefficient * (full_occupancy[i] - occupied)
+        data[diagonal] = diag
+        indptr[i + 1] = m
+    return indptr, indices[:m].copy(), data[:m].copy()
+
+
+@njit(cache=True)
+def ppe_matrix_from_weights(kind, surface, start, nbr, n_rows, pair_weights, coefficient, diag_extra, surface_diag,
+                            full_occupancy=None):  # Eq. (8); Khayyer & Gotoh (2010) HL
+    """:func:`ppe_matrix` from the pair weights that :func:`neighbourhood_sums` kept at the same positions
+    (``pair_weights[k]``: the Laplacian weight of list entry k, -1 beyond the Laplacian's radius): the
+    same rows, entries and sums in the same order, so the same matrix to the last bit
+    (tests/test_mps_operators.py), without the positions, the square roots and the kernel."""
+    capacity = start[n_rows] + n_rows
+    indptr = np.zeros(n_rows + 1, np.int64)
+    indices = np.empty(capacity, np.int32)
+    data = np.empty(capacity, np.float64)
+    m = 0
+    for i in range(n_rows):
+        diagonal = m
+        indices[diagonal] = i
+        m += 1
+        if surface[i]:
+            data[diagonal] = surface_diag
+            indptr[i + 1] = m
+            continue
+        diag = diag_extra
+        occupied = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            w = pair_weights[k]
+            if kind[j] == DUMMY:
+                if full_occupancy is not None and w >= 0.0:
+                    occupied += w
+                continue
+            if w < 0.0:
+                continue
             occupied += w
             w *= coefficient
             diag += w

@@ -91,6 +91,7 @@ class Simulation:
         self.viscous = np.zeros((self.n_fluid, 2))
         self.collision_dv = np.zeros((self.n_fluid, 2))
         self.speeds = np.zeros(self.n_fluid)  # |u| of the fluid particles (choose_dt)
+        self.pair_weights = np.empty(0)  # the Laplacian weight of each list entry (one_list: the PPE matrix)
         kernel = scheme.kernel_code
         self.laplacian = scheme.laplacian_code  # Eq. (8) or the HL of Khayyer & Gotoh (2010)
         self.lattice = lattice_constants(l0, settings["re_number_density"], settings["re_laplacian"], kernel,
@@ -234,10 +235,15 @@ class Simulation:
         with_surface = scheme.surface == "asymmetry"
         with_divergence = scheme.source == "mixed"
         with_rate = scheme.source == "hs_ecs"
+        pair_weights = None
+        if self.one_list:  # keep the Laplacian's pair weights for the PPE matrix (ppe_matrix_from_weights)
+            if self.pair_weights.shape[0] != lists.short_nbr.shape[0]:
+                self.pair_weights = np.empty(lists.short_nbr.shape[0])
+            pair_weights = self.pair_weights
         operators.neighbourhood_sums(self.pos, velocity, self.kind, lists.short_start, lists.short_nbr, self.n_rows,
                                      lattice.re_density, self.params.kernel, lattice.n0, with_surface,
                                      with_divergence, with_rate, self.n_star, self.surface_norm, self.divergence,
-                                     self.density_rate, self.wet)
+                                     self.density_rate, self.wet, pair_weights, lattice.re_laplacian, self.laplacian)
         fields = self.fields(velocity)
         fields.surface_norm = self.surface_norm if with_surface else None
         fields.divergence = self.divergence if with_divergence else None
@@ -305,10 +311,15 @@ class Simulation:
         compressibility = self.rho * self.settings["compressibility"] / dt**2
         operators.quasi_compressibility_source(self.p[: self.n_rows], compressibility, self.surface, b)
         t0 = timers.add("ppe_source", t0)
-        matrix = operators.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
-                                      self.n_rows, lattice.re_laplacian, self.params.kernel,
-                                      lattice.laplacian_coefficient, compressibility, self.surface_diag,
-                                      self.full_occupancy, self.laplacian)
+        if self.one_list:  # the pair weights of fields_with_sums, at these positions
+            matrix = operators.ppe_matrix_from_weights(self.kind, self.surface, lists.short_start, lists.short_nbr,
+                                                       self.n_rows, self.pair_weights, lattice.laplacian_coefficient,
+                                                       compressibility, self.surface_diag, self.full_occupancy)
+        else:
+            matrix = operators.ppe_matrix(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
+                                          self.n_rows, lattice.re_laplacian, self.params.kernel,
+                                          lattice.laplacian_coefficient, compressibility, self.surface_diag,
+                                          self.full_occupancy, self.laplacian)
         t0 = timers.add("ppe_assembly", t0)
         p, ok = self.ppe.solve(matrix, b, self.p[: self.n_rows])
         t0 = timers.add("ppe_solve", t0)
