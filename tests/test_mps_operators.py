@@ -474,6 +474,52 @@ def test_neighbourhood_sums_match_the_separate_operators():
     assert np.array_equal(dry_separate, dry_fused) and dry_fused.any() and not dry_fused.all()
 
 
+def test_one_list_passes_of_the_enhanced_step_match_the_separate_operators():
+    """With the Laplacian's radius that of the number density (mps-enhanced: the HL at 2.1 l0) the step
+    fuses (a) n^k with the viscous term and (b) the PPE matrix into the neighbourhood-sums pass (its pair
+    weights). Both give the same bits as the separate operators on a disordered tank with fluid, wall,
+    dummy and surface particles, the matrix with and without the air-side occupancy."""
+    from workbench.solvers.mps.kernels import HIGHER_ORDER
+
+    case = load_case("case1")
+    l0 = 0.02
+    particles = build_particles(case, l0)
+    rng = np.random.default_rng(5)
+    pos = particles.pos.copy()
+    pos[: particles.n_fluid] += rng.uniform(-0.2, 0.2, (particles.n_fluid, 2)) * l0
+    vel = np.zeros_like(pos)
+    vel[: particles.n_fluid] = rng.normal(0, 0.2, (particles.n_fluid, 2))
+    lat = lattice_constants(l0, 2.1, 2.1, NONSINGULAR, HIGHER_ORDER)
+    n_rows, n_fluid, kind = particles.n_rows, particles.n_fluid, particles.kind
+    v = VerletLists((-0.1, -0.1, 1.3, 0.7), n_rows, n_fluid, lat.re_density, lat.re_laplacian, 0.5 * l0)
+    v.update(pos)
+    assert np.array_equal(v.short_nbr, v.long_nbr)
+    n, lap = np.zeros(n_rows), np.zeros((n_fluid, 2))
+    operators.number_density_and_laplacian_of_vector(pos, vel, v.short_start, v.short_nbr, n_rows, n_fluid,
+                                                     lat.re_density, lat.re_laplacian, NONSINGULAR,
+                                                     lat.laplacian_coefficient, n, lap, HIGHER_ORDER)
+    n_want, lap_want = np.zeros(n_rows), np.zeros((n_fluid, 2))
+    operators.number_density(pos, v.short_start, v.short_nbr, n_rows, lat.re_density, NONSINGULAR, n_want)
+    operators.laplacian_of_vector(pos, vel, v.long_start, v.long_nbr, n_fluid, lat.re_laplacian, NONSINGULAR,
+                                  lat.laplacian_coefficient, lap_want, HIGHER_ORDER)
+    assert np.array_equal(n, n_want) and np.array_equal(lap, lap_want)
+    sums = [np.zeros(n_rows) for _ in range(4)]
+    wet = np.zeros(n_rows, np.bool_)
+    weights = np.empty(len(v.short_nbr))
+    operators.neighbourhood_sums(pos, vel, kind, v.short_start, v.short_nbr, n_rows, lat.re_density, NONSINGULAR,
+                                 lat.n0, True, True, False, *sums, wet, weights, lat.re_laplacian, HIGHER_ORDER)
+    surface = sums[0] < 0.9 * lat.n0
+    assert surface.any() and not surface.all()
+    occupancy = np.full(n_rows, lat.laplacian_weight_sum)
+    for full in (None, occupancy):
+        fused = operators.ppe_matrix_from_weights(kind, surface, v.short_start, v.short_nbr, n_rows, weights,
+                                                  lat.laplacian_coefficient, 0.45, 7.0, full)
+        want = operators.ppe_matrix(pos, kind, surface, v.long_start, v.long_nbr, n_rows, lat.re_laplacian,
+                                    NONSINGULAR, lat.laplacian_coefficient, 0.45, 7.0, full, HIGHER_ORDER)
+        for got, expected in zip(fused, want):
+            assert np.array_equal(got, expected)
+
+
 # ---- the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) -----------------------------------
 
 #: not at a lattice distance sqrt(i^2 + j^2): the HL weight steps at re (the solver refuses those)
