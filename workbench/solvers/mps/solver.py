@@ -282,8 +282,9 @@ class MPSEnhancedSolver(MPSSolver):
     name = "mps-enhanced"
     variant = "enhanced"
     #: 2: the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) at a compact radius in the PPE and
-    #: the viscous term, instead of Eq. (8) at 4 l0
-    version = "2"
+    #: the viscous term, instead of Eq. (8) at 4 l0; 3: the pressure solve to a relative residual of
+    #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part")
+    version = "3"
     plan_order = 35
     report_order = 25
     reference_rank = 15
@@ -300,6 +301,8 @@ class MPSEnhancedSolver(MPSSolver):
     shifting_coefficient = 5.0
     #: the HL's radius (x l0), chosen by measurement among 2.1-2.6 (docs/mps.md)
     re_laplacian = 2.1
+    #: relative residual of the pressure solve (the paper's schemes: 1e-8)
+    ppe_tolerance = 1.0e-7
 
     def default_settings(self, case: Case, profile: str = "default") -> dict:
         settings = super().default_settings(case, profile)
@@ -313,7 +316,10 @@ class MPSEnhancedSolver(MPSSolver):
             "error_compensation": True, "ppe_air_neighbours": True, "walls_above_water_dry": True,
             "correction_min_eigenvalue": 0.2,
             # Khayyer & Gotoh's (2010) HL on a compact support (docs/mps.md, "The Laplacian")
-            "laplacian": self.scheme.laplacian, "re_laplacian": self.re_laplacian})
+            "laplacian": self.scheme.laplacian, "re_laplacian": self.re_laplacian,
+            # the pressure solve's relative residual: 1e-7 changes the pressure by ~1e-5 Pa and saves
+            # about one CG iteration in eight (docs/mps.md, "Speed, issue 25, second part")
+            "ppe_tolerance": self.ppe_tolerance})
         return settings
 
 
