@@ -69,13 +69,19 @@ def velocity_divergence(pos, vel, start, nbr, n_rows, re, kernel, n0, out):
 
 @njit(cache=True, parallel=True)
 def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_surface_vector, with_divergence,
-                       with_rate, n_out, surface_norm_out, divergence_out, rate_out, wet_out):
+                       with_rate, n_out, surface_norm_out, divergence_out, rate_out, wet_out, pair_weights_out=None,
+                       re_laplacian=0.0, laplacian=EQ8):
     """One pass over the short list for what the step needs at the temporary positions:
     the number density n (Eq. (7)), |F| (Eq. (13)), the divergence <div u> and the number-density
     rate Dn/Dt (HS) when asked for, and whether a row has a fluid neighbour within re. Each sum is
     the same expression, over the same neighbours in the same order, as the separate operators
     (number_density, surface_vector_norm, velocity_divergence, number_density_rate,
-    mark_dry_walls): the results are identical (tests/test_mps_operators.py)."""
+    mark_dry_walls): the results are identical (tests/test_mps_operators.py).
+
+    With ``pair_weights_out`` (one entry per list entry; the enhanced scheme, whose Laplacian list
+    is this list) it also keeps each pair's Laplacian weight at these positions (Eq. (8) or the HL,
+    ``laplacian``, within ``re_laplacian``; -1 beyond it), what :func:`ppe_matrix_from_weights`
+    assembles the PPE from without a second pass over the positions."""
     for i in prange(n_rows):
         n = 0.0
         fx = 0.0
@@ -91,6 +97,8 @@ def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_
             r = np.sqrt(r2)
             w = weight(r, re, kernel)
             n += w
+            if pair_weights_out is not None:
+                pair_weights_out[k] = laplacian_weight(r, re_laplacian, kernel, laplacian) if r < re_laplacian else -1.0
             if r2 < re * re and r2 > 0.0:
                 if kind[j] == FLUID:
                     wet = True
@@ -141,6 +149,36 @@ def laplacian_of_vector(pos, field, start, nbr, n_rows, re_laplacian, kernel, co
             sy += (field[j, 1] - field[i, 1]) * w
         out[i, 0] = coefficient * sx
         out[i, 1] = coefficient * sy
+
+
+@njit(cache=True, parallel=True)
+def number_density_and_laplacian_of_vector(pos, field, start, nbr, n_rows, n_fluid, re, re_laplacian, kernel,
+                                           coefficient, n_out, laplacian_out,
+                                           laplacian=EQ8):  # Eq. (7); Eq. (8) / Khayyer & Gotoh (2010) HL
+    """:func:`number_density` over rows i < ``n_rows`` and :func:`laplacian_of_vector` over the fluid rows
+    i < ``n_fluid``, in one pass over one list: for a scheme whose Laplacian radius is that of the number
+    density (``mps-enhanced``: the HL at 2.1 l0) the short and the long list are the same list, and
+    both sums of the explicit stage read the same neighbours at the same positions r^k. Every term is
+    the same expression in the same order as in the two separate operators, so the results are the
+    same to the last bit (tests/test_mps_operators.py); it saves one pass over the list per step."""
+    for i in prange(n_rows):
+        n = 0.0
+        sx = 0.0
+        sy = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r = np.sqrt(dx * dx + dy * dy)
+            n += weight(r, re, kernel)
+            if i < n_fluid:
+                w = laplacian_weight(r, re_laplacian, kernel, laplacian)
+                sx += (field[j, 0] - field[i, 0]) * w
+                sy += (field[j, 1] - field[i, 1]) * w
+        n_out[i] = n
+        if i < n_fluid:
+            laplacian_out[i, 0] = coefficient * sx
+            laplacian_out[i, 1] = coefficient * sy
 
 
 @njit(cache=True, parallel=True)
@@ -325,6 +363,51 @@ def ppe_matrix(pos, kind, surface, start, nbr, n_rows, re_laplacian, kernel, coe
     return indptr, indices[:m].copy(), data[:m].copy()
 
 
+@njit(cache=True)
+def ppe_matrix_from_weights(kind, surface, start, nbr, n_rows, pair_weights, coefficient, diag_extra, surface_diag,
+                            full_occupancy=None):  # Eq. (8); Khayyer & Gotoh (2010) HL
+    """:func:`ppe_matrix` from the pair weights that :func:`neighbourhood_sums` kept at the same positions
+    (``pair_weights[k]``: the Laplacian weight of list entry k, -1 beyond the Laplacian's radius): the
+    same rows, entries and sums in the same order, so the same matrix to the last bit
+    (tests/test_mps_operators.py), without the positions, the square roots and the kernel."""
+    capacity = start[n_rows] + n_rows
+    indptr = np.zeros(n_rows + 1, np.int64)
+    indices = np.empty(capacity, np.int32)
+    data = np.empty(capacity, np.float64)
+    m = 0
+    for i in range(n_rows):
+        diagonal = m
+        indices[diagonal] = i
+        m += 1
+        if surface[i]:
+            data[diagonal] = surface_diag
+            indptr[i + 1] = m
+            continue
+        diag = diag_extra
+        occupied = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            w = pair_weights[k]
+            if kind[j] == DUMMY:
+                if full_occupancy is not None and w >= 0.0:
+                    occupied += w
+                continue
+            if w < 0.0:
+                continue
+            occupied += w
+            w *= coefficient
+            diag += w
+            if not surface[j]:
+                indices[m] = j
+                data[m] = -w
+                m += 1
+        if full_occupancy is not None and occupied < full_occupancy[i]:
+            diag += coefficient * (full_occupancy[i] - occupied)
+        data[diagonal] = diag
+        indptr[i + 1] = m
+    return indptr, indices[:m].copy(), data[:m].copy()
+
+
 def smooth_wall_axes(pos, kind, length, height, tol):
     """Per particle: 0 for fluid particles and for wall/dummy particles in a tank corner, 1 for those
     of a side wall (x <= 0 or x >= L: their term keeps only its x component), 2 for those of the
@@ -468,6 +551,60 @@ def collision_velocity_change(pos, vel, kind, start, nbr, n_fluid, distance, res
         dv[i, 0] = ax
         dv[i, 1] = ay
     return hits.sum()
+
+
+# ---- bookkeeping of the step (no model: the time-step rule's speeds, the state check, dummy pressure) --
+
+
+@njit(cache=True)
+def fluid_speeds(vel, n_fluid, out):
+    """|u_i| of the fluid particles, sqrt(u^2 + v^2) (the same bits as NumPy's row sums); returns the
+    largest (what the Courant rule of the time step reads)."""
+    largest = 0.0
+    for i in range(n_fluid):
+        s = np.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+        out[i] = s
+        if s > largest:
+            largest = s
+    return largest
+
+
+@njit(cache=True)
+def state_problems(pos, vel, p, n_fluid, x0, y0, x1, y1):
+    """(fluid particles with a non-finite position or velocity, whether any pressure is non-finite,
+    fluid particles outside [x0, x1] x [y0, y1], the first of them or -1): the per-step check in one pass."""
+    bad = 0
+    for i in range(n_fluid):
+        if not (np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1]) and np.isfinite(vel[i, 0])
+                and np.isfinite(vel[i, 1])):
+            bad += 1
+    bad_pressure = False
+    for i in range(p.shape[0]):
+        if not np.isfinite(p[i]):
+            bad_pressure = True
+            break
+    out = 0
+    first = -1
+    for i in range(n_fluid):
+        if pos[i, 0] < x0 or pos[i, 0] > x1 or pos[i, 1] < y0 or pos[i, 1] > y1:
+            if first < 0:
+                first = i
+            out += 1
+    return bad, bad_pressure, out, first
+
+
+@njit(cache=True)
+def extrapolate_dummy_pressure(pos, p, surface, dummy_idx, dummy_wall, force, rho):
+    """p_d = max(p_w + rho f . (r_d - r_w), 0) behind a wet wall particle w, 0 behind a dry one
+    (``force``: one row for a uniform body force, else one per dummy particle); the NumPy expression
+    of :meth:`Simulation.dummy_pressure` term by term, in one loop."""
+    uniform = force.shape[0] == 1
+    for m in range(dummy_idx.shape[0]):
+        d = dummy_idx[m]
+        w = dummy_wall[m]
+        f = 0 if uniform else m
+        dp = rho * ((pos[d, 0] - pos[w, 0]) * force[f, 0] + (pos[d, 1] - pos[w, 1]) * force[f, 1])
+        p[d] = max(p[w] + dp, 0.0) if not surface[w] else 0.0
 
 
 # ---- the enhanced scheme (docs/mps.md, "mps-enhanced": every formula with its source) ---------------

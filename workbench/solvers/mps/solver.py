@@ -243,8 +243,9 @@ class MPSEnhancedSolver(MPSSolver):
     name = "mps-enhanced"
     variant = "enhanced"
     #: 2: the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) at a compact radius in the PPE and
-    #: the viscous term, instead of Eq. (8) at 4 l0
-    version = "2"
+    #: the viscous term, instead of Eq. (8) at 4 l0; 3: the pressure solve to a relative residual of
+    #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part")
+    version = "3"
     plan_order = 35
     report_order = 25
     reference_rank = 15
@@ -262,7 +263,11 @@ class MPSEnhancedSolver(MPSSolver):
         smooth_walls=False,
         # Khayyer & Gotoh's (2010) HL on a compact support, its radius chosen by measurement among
         # 2.1-2.6 (docs/mps.md, "The Laplacian")
-        re_laplacian=2.1)
+        re_laplacian=2.1,
+        # the pressure solve's relative residual (the paper's schemes: 1e-8): 1e-7 changes the
+        # pressure by ~1e-5 Pa and saves about one CG iteration in eight (docs/mps.md, "Speed, issue
+        # 25, second part")
+        ppe_tolerance=1.0e-7)
 
 
 __all__ = ["MPSSolver", "MPSTraditionalSolver", "MPSEnhancedSolver", "default_resolution"]
