@@ -101,3 +101,29 @@ def test_bench_records_cpu_threads_and_load_and_appends_its_history(tmp_path):
     rows = list(csv.DictReader(history.open()))
     assert len(rows) == 2 and rows[0]["solver"] == "linear" and float(rows[1]["cpu_s"]) > 0
     assert "process cpu=" in r.stdout
+
+
+def test_bench_history_defaults_to_the_records_folder_and_gains_new_columns(tmp_path):
+    """Without $WORKBENCH_BENCH_HISTORY a bench still lands in the history (the records' folder,
+    history/bench.csv), so that the next regression shows; a history written before a column was
+    added is rewritten once with the new header, its old rows kept."""
+    import csv
+    import os
+
+    from workbench.commands.bench import HISTORY_COLUMNS
+
+    records = tmp_path / "records"
+    history = records / "history" / "bench.csv"
+    history.parent.mkdir(parents=True)
+    old_columns = [c for c in HISTORY_COLUMNS if c != "startup_s"]
+    history.write_text(",".join(old_columns) + "\n" + ",".join("x" for _ in old_columns) + "\n")
+    env = {k: v for k, v in os.environ.items() if k != "WORKBENCH_BENCH_HISTORY"}
+    env["WORKBENCH_RECORDS"] = str(records)
+    r = subprocess.run([sys.executable, "-m", "workbench", "bench", "linear", "--end-time", "0.2"],
+                       capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader(history.open()))
+    assert tuple(rows[0].keys()) == HISTORY_COLUMNS
+    assert rows[0]["solver"] == "x" and rows[0]["startup_s"] == ""
+    assert len(rows) == 2 and rows[1]["solver"] == "linear"
+    assert str(history) in r.stderr

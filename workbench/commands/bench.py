@@ -8,9 +8,14 @@ Each figure also carries the run's CPU seconds (the child process's own accounti
 count and the machine's load average before and after it: on a shared machine the wall time of a
 run with two threads doubles when another job holds a core (the level set's first second of case1:
 4.5 s on one thread, ~2 s on two on a quiet machine, docs/mps.md "The level-set bench"), and only
-these figures tell a slower code from a busier machine. With ``$WORKBENCH_BENCH_HISTORY`` set to a
-CSV path each figure is appended to it as one row (``reports/history/bench.csv`` holds the
-committed ones), so that the next regression shows against the same columns.
+these figures tell a slower code from a busier machine. Each figure is appended as one row to the
+bench history: ``$WORKBENCH_BENCH_HISTORY`` if set, else ``history/bench.csv`` of the records' folder
+(``reports/history/bench.csv`` of the checkout, or ``$WORKBENCH_RECORDS``), so that the next
+regression shows against the same columns.
+
+``wall_s`` is the run's own wall time (meta.json ``wall_time_s``). A solver's once-per-process
+start-up (the level set's numba kernels loaded from the cache, ~1 s of CPU) is outside it and has a
+column of its own, ``startup_s`` (meta.json ``startup_s``); ``cpu_s`` is the whole child process.
 """
 
 from __future__ import annotations
@@ -34,7 +39,15 @@ from workbench.solvers.registry import get_solver
 SIMULATED_TARGET_S = 10.0
 HISTORY_ENV = "WORKBENCH_BENCH_HISTORY"
 HISTORY_COLUMNS = ("date", "commit", "solver", "variant", "case", "simulated_s", "resolution", "steps", "wall_s",
-                   "cpu_s", "threads", "load_before", "load_after")
+                   "cpu_s", "threads", "load_before", "load_after", "startup_s")
+
+
+def history_path() -> Path:
+    """Where bench figures are appended: $WORKBENCH_BENCH_HISTORY, else the records' history/bench.csv."""
+    from workbench.files import records_dir
+
+    env = os.environ.get(HISTORY_ENV)
+    return Path(env) if env else records_dir() / "history" / "bench.csv"
 
 
 def _children_cpu() -> float:
@@ -45,6 +58,15 @@ def _children_cpu() -> float:
 def _append_history(path: Path, fig: dict) -> None:
     new = not path.is_file()
     path.parent.mkdir(parents=True, exist_ok=True)
+    if not new:  # a history written with fewer columns: rewritten once with today's (old rows blank there)
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+            header = tuple(rows[0].keys()) if rows else None
+        if header is not None and header != HISTORY_COLUMNS:
+            with path.open("w", newline="") as f:
+                writer = csv.DictWriter(f, HISTORY_COLUMNS, extrasaction="ignore", restval="")
+                writer.writeheader()
+                writer.writerows(rows)
     with path.open("a", newline="") as f:
         writer = csv.writer(f)
         if new:
@@ -97,6 +119,7 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                 f"projected_wall_for_{SIMULATED_TARGET_S:g}s": wall * SIMULATED_TARGET_S / end_time,
                 "peak_rss_mb": m.get("peak_rss_mb"), "threads": m.get("threads"), "details": m.get("details", {}),
                 "cpu_s": round(cpu, 2), "load_before": round(load_before, 2), "load_after": round(os.getloadavg()[0], 2),
+                "startup_s": m.get("startup_s"),
             }
             figures.append(fig)
             proj = fig[f"projected_wall_for_{SIMULATED_TARGET_S:g}s"]
@@ -105,14 +128,15 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                   f"elem-steps/s={(fig['element_steps_per_s'] or 0):.3g} "
                   f"projected {SIMULATED_TARGET_S:g}s: {proj:.1f}s peak RSS={fig['peak_rss_mb']} MB"
                   + (f" threads={fig['threads']}" if fig["threads"] else "")
+                  + (f" start-up={fig['startup_s']:.2f}s (not in wall)" if fig["startup_s"] else "")
                   + f" process cpu={fig['cpu_s']:.1f}s load={fig['load_before']:.2f}->{fig['load_after']:.2f}")
-            if os.environ.get(HISTORY_ENV):
-                _append_history(Path(os.environ[HISTORY_ENV]), fig)
+            _append_history(history_path(), fig)
             timers = (fig["details"] or {}).get("timers_s") or {}
             if timers:  # where the time goes (the in-house solvers' stage timers)
                 total = sum(timers.values()) or 1.0
                 print("  stages: " + ", ".join(f"{k} {100 * v / total:.0f} %" for k, v in
                                               sorted(timers.items(), key=lambda kv: -kv[1])))
+    print(f"bench figures appended to {history_path()}", file=sys.stderr)
     if end_time < case.run.end_time:
         print(f"note: the projection scales the first {end_time:g} s; sloshing gets more violent later and the "
               f"time step shrinks, so it is a lower bound (measure the whole case with --end-time "

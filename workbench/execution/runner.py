@@ -160,6 +160,10 @@ def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str
                 else NullProgress(case.run.end_time))
     if observer is not None:
         progress.hooks.append(lambda: observer(progress))
+    # once per process: the solver's start-up (numba kernels loaded from the cache), off the run's clock
+    t_prepare = time.perf_counter()
+    solver.prepare(case, settings)
+    meta["startup_s"] = round(time.perf_counter() - t_prepare, 3)
     t0 = time.perf_counter()
     status, error, exc = "complete", None, None
     governor = None

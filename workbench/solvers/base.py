@@ -114,6 +114,11 @@ class Solver:
     def run(self, case: Case, settings: dict[str, Any], run_dir, progress) -> SolverResult:
         raise NotImplementedError
 
+    def prepare(self, case: Case, settings: dict[str, Any]) -> None:
+        """Work a process does once before its first run of this solver, outside the run's clock
+        (the runner records its time as ``startup_s`` in meta.json, next to ``wall_time_s``): e.g.
+        loading the compiled (numba) kernels from their on-disk cache. Default: nothing."""
+
     def bench_settings(self, case: Case) -> list[tuple[str, dict[str, Any]]]:
         """Labelled setting overrides that ``workbench bench`` measures (default: one, as is)."""
         return [("default", {})]

@@ -186,6 +186,43 @@ class LevelSetSolver(Solver):
     def run(self, case: Case, settings: dict, run_dir, progress) -> SolverResult:
         return LevelSetRun(case, settings, run_dir, progress).execute()
 
+    def prepare(self, case: Case, settings: dict) -> None:
+        """Load the compiled kernels once per process, before the run's clock starts.
+
+        numba loads each kernel from its on-disk cache at its first call, and the first call of all
+        initialises numba's compiler context: about 1.1 s of CPU for the level set (measured:
+        case1's first second cost 4.39 s CPU in a fresh process, 3.24 s in the next run of the same
+        process), paid by every ``workbench run`` / ``workbench bench`` process, once by a validate
+        plan. A run of a few steps of the same case on a 24-cell-wide grid, with the same settings,
+        calls every kernel with the argument types of the real run (array types carry no shape);
+        its results are thrown away. Anything it raises is left to the real run to meet.
+        """
+        global _KERNELS_LOADED
+        if _KERNELS_LOADED:
+            return
+        import tempfile
+        from dataclasses import replace
+        from pathlib import Path
+
+        from workbench.execution.progress import NullProgress
+        from workbench.rundir.directory import RunDirectory
+
+        _KERNELS_LOADED = True
+        coarse = max(case.tank.length, case.tank.height) / 24.0
+        end = 3 * float(settings["max_dt"]) if settings["max_dt"] > 0 else 0.03
+        end = max(end, 3 * case.run.probe_interval)
+        tiny = replace(case, run=replace(case.run, end_time=end, snapshot_times=(end,)))
+        try:
+            with tempfile.TemporaryDirectory(prefix="workbench-levelset-warm-") as tmp:
+                run_dir = RunDirectory(Path(tmp), tiny)
+                LevelSetRun(tiny, {**settings, "resolution": coarse}, run_dir, NullProgress(end)).execute()
+        except Exception:  # noqa: BLE001 - a warm-up only; the real run reports its own errors
+            pass
+
+
+#: set by LevelSetSolver.prepare once this process has loaded the kernels
+_KERNELS_LOADED = False
+
 
 class LevelSetRun:
     """One run of the level-set solver: set-up, the time loop, the records."""
