@@ -115,7 +115,7 @@ def test_bench_history_defaults_to_the_records_folder_and_gains_new_columns(tmp_
     records = tmp_path / "records"
     history = records / "history" / "bench.csv"
     history.parent.mkdir(parents=True)
-    old_columns = [c for c in HISTORY_COLUMNS if c != "startup_s"]
+    old_columns = [c for c in HISTORY_COLUMNS if c not in ("startup_s", "run_cpu_s")]
     history.write_text(",".join(old_columns) + "\n" + ",".join("x" for _ in old_columns) + "\n")
     env = {k: v for k, v in os.environ.items() if k != "WORKBENCH_BENCH_HISTORY"}
     env["WORKBENCH_RECORDS"] = str(records)

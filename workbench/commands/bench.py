@@ -15,7 +15,9 @@ regression shows against the same columns.
 
 ``wall_s`` is the run's own wall time (meta.json ``wall_time_s``). A solver's once-per-process
 start-up (the level set's numba kernels loaded from the cache, ~1 s of CPU) is outside it and has a
-column of its own, ``startup_s`` (meta.json ``startup_s``); ``cpu_s`` is the whole child process.
+column of its own, ``startup_s`` (meta.json ``startup_s``); ``run_cpu_s`` is the CPU time of the same
+span as ``wall_s`` (meta.json ``cpu_time_s``: all threads, and child processes such as interFoam),
+``cpu_s`` the whole child process (start-up and imports included).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from workbench.solvers.registry import get_solver
 SIMULATED_TARGET_S = 10.0
 HISTORY_ENV = "WORKBENCH_BENCH_HISTORY"
 HISTORY_COLUMNS = ("date", "commit", "solver", "variant", "case", "simulated_s", "resolution", "steps", "wall_s",
-                   "cpu_s", "threads", "load_before", "load_after", "startup_s")
+                   "cpu_s", "threads", "load_before", "load_after", "startup_s", "run_cpu_s")
 
 
 def history_path() -> Path:
@@ -119,7 +121,7 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                 f"projected_wall_for_{SIMULATED_TARGET_S:g}s": wall * SIMULATED_TARGET_S / end_time,
                 "peak_rss_mb": m.get("peak_rss_mb"), "threads": m.get("threads"), "details": m.get("details", {}),
                 "cpu_s": round(cpu, 2), "load_before": round(load_before, 2), "load_after": round(os.getloadavg()[0], 2),
-                "startup_s": m.get("startup_s"),
+                "startup_s": m.get("startup_s"), "run_cpu_s": m.get("cpu_time_s"),
             }
             figures.append(fig)
             proj = fig[f"projected_wall_for_{SIMULATED_TARGET_S:g}s"]
@@ -129,6 +131,7 @@ def bench(solver_name: str, case_name: str = "case1", end_time: float = 1.0, res
                   f"projected {SIMULATED_TARGET_S:g}s: {proj:.1f}s peak RSS={fig['peak_rss_mb']} MB"
                   + (f" threads={fig['threads']}" if fig["threads"] else "")
                   + (f" start-up={fig['startup_s']:.2f}s (not in wall)" if fig["startup_s"] else "")
+                  + (f" run cpu={fig['run_cpu_s']:.2f}s" if fig["run_cpu_s"] is not None else "")
                   + f" process cpu={fig['cpu_s']:.1f}s load={fig['load_before']:.2f}->{fig['load_after']:.2f}")
             _append_history(history_path(), fig)
             timers = (fig["details"] or {}).get("timers_s") or {}

@@ -114,6 +114,14 @@ def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = No
         return _build(case, solver, settings, final, profile, show_progress, observer, lock)
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process (all its threads) and of its finished children (interFoam, ...):
+    beside ``wall_time_s`` it tells a slower code from a busier machine."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str, show_progress: bool,
            observer: Callable[[Progress], None] | None, lock: RunLock) -> RunOutcome:
     """Build the run in its staging folder (the caller holds the run's lock) and move it into place."""
@@ -165,6 +173,7 @@ def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str
     solver.prepare(case, settings)
     meta["startup_s"] = round(time.perf_counter() - t_prepare, 3)
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds()
     status, error, exc = "complete", None, None
     governor = None
     try:
@@ -196,6 +205,7 @@ def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str
             meta["thread_changes"] = governor.changes  # (wall s, threads) from the start
             use_threads(governor.cores)  # the next run in this process starts from all cores
         meta.update(status=status, error=error, wall_time_s=round(time.perf_counter() - t0, 3),
+                    cpu_time_s=round(_cpu_seconds() - cpu0, 3),
                     peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
                     samples_written=run_dir.sampler.filled, finished=_now())
         run_dir.write_probes()
