@@ -246,9 +246,6 @@ def test_settings_are_checked():
     s = solver.resolve_settings(case, {})
     assert set(solver.settings_help) == set(solver.default_settings(case))
     assert s["resolution"] == 0.005 and solver.resolve_settings(case, {}, "quick")["resolution"] == 0.01
-    # the quick profile solves every tank in the tank frame (docs/openfoam.md); the default profile
-    # keeps the moving mesh for a translating tank
-    assert s["frame"] == "auto" and solver.resolve_settings(case, {}, "quick")["frame"] == "tank"
     assert len(s["template_sha256"]) == 64
     assert [label for label, _ in solver.bench_settings(case)] == ["serial", "parallel"]
 

@@ -67,9 +67,7 @@ class OpenFOAMSolver(Solver):
     description = ("OpenFOAM v1912 interFoam (VOF): a mesh moving with a translating tank, a static tank-frame "
                    "mesh with the motion as body forces for a rotating one")
     #: 2: maxCo 1.0 (was 0.5): 16-23 % fewer steps at 10 mm, the answers within their scatter (docs/openfoam.md)
-    #: 3: the quick profile solves every tank in the tank frame (a static mesh, the motion as body
-    #: forces): a translating tank's moving mesh cost a third of interFoam's CPU (docs/openfoam.md)
-    version = "3"
+    version = "2"
     plan_order = 50
     report_order = 40
     reference_rank = 10
@@ -89,7 +87,7 @@ class OpenFOAMSolver(Solver):
                                 "linearUpwind, except upwind on a rotating mesh (frame = lab with a rolling tank)"),
         "frame": ("where interFoam solves: lab = a mesh moving with the tank, tank = a static mesh with the "
                   "motion as body forces (tabulatedAccelerationSource), auto = tank for a rotating tank, "
-                  "lab for a translating one (docs/openfoam.md); the quick profile's default is tank"),
+                  "lab for a translating one (docs/openfoam.md)"),
     }
 
     ensemble_perturbation = (f"the top of the initial water raised by a smooth random function of x (the first "
@@ -117,10 +115,7 @@ class OpenFOAMSolver(Solver):
             "template": DEFAULT_TEMPLATE,
             "timeout": 0.0,
             "momentum_convection": "auto",
-            # quick: the tank frame for every tank; moving the mesh (and re-agglomerating GAMG's
-            # levels on it) cost case1 34-40 % of interFoam's CPU at 10 mm, the answers the same
-            # within their scatter (docs/openfoam.md, "The quick profile's interFoam")
-            "frame": "tank" if quick else "auto",
+            "frame": "auto",
         }
 
     def resolve_settings(self, case: Case, overrides: dict[str, Any] | None = None,
