@@ -58,6 +58,7 @@ def _children_cpu() -> float:
 
 
 def _append_history(path: Path, fig: dict) -> None:
+    commit = git_commit()  # before the history (itself tracked in a checkout) is touched
     new = not path.is_file()
     path.parent.mkdir(parents=True, exist_ok=True)
     if not new:  # a history written with fewer columns: rewritten once with today's (old rows blank there)
@@ -74,7 +75,7 @@ def _append_history(path: Path, fig: dict) -> None:
         if new:
             writer.writerow(HISTORY_COLUMNS)
         writer.writerow([fig.get(c, "") if c not in ("date", "commit") else
-                         (datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M") if c == "date" else git_commit())
+                         (datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M") if c == "date" else commit)
                          for c in HISTORY_COLUMNS])
 
 
