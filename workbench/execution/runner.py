@@ -79,6 +79,14 @@ def _finished_stamp(path: Path) -> str | None:
     return RunRecord(path).meta.get("finished") if is_complete(path) else None
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process (all its threads) and of its finished children (interFoam, ...):
+    beside ``wall_time_s`` it tells a slower code from a busier machine."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = None, *,
              profile: str = "default", runs_root: Path | None = None, force: bool = False,
              show_progress: bool = True, observer: Callable[[Progress], None] | None = None,
@@ -112,14 +120,6 @@ def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = No
         if is_complete(final) and (not force or _finished_stamp(final) != before):
             return RunOutcome(RunRecord(final), reused=True)
         return _build(case, solver, settings, final, profile, show_progress, observer, lock)
-
-
-def _cpu_seconds() -> float:
-    """CPU seconds of this process (all its threads) and of its finished children (interFoam, ...):
-    beside ``wall_time_s`` it tells a slower code from a busier machine."""
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def _build(case: Case, solver: Solver, settings: dict, final: Path, profile: str, show_progress: bool,
