@@ -79,6 +79,14 @@ def _finished_stamp(path: Path) -> str | None:
     return RunRecord(path).meta.get("finished") if is_complete(path) else None
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process (all its threads) and of its finished children (interFoam, ...):
+    beside ``wall_time_s`` it tells a slower code from a busier machine."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = None, *,
              profile: str = "default", runs_root: Path | None = None, force: bool = False,
              show_progress: bool = True, observer: Callable[[Progress], None] | None = None,
@@ -168,7 +176,12 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
                 else NullProgress(case.run.end_time))
     if observer is not None:
         progress.hooks.append(lambda: observer(progress))
+    # once per process: the solver's start-up (numba kernels loaded from the cache), off the run's clock
+    t_prepare = time.perf_counter()
+    solver.prepare(case, settings)
+    meta["startup_s"] = round(time.perf_counter() - t_prepare, 3)
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds()
     status, error, exc = "complete", None, None
     governor = None
     try:
@@ -200,6 +213,7 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
             meta["thread_changes"] = governor.changes  # (wall s, threads) from the start
             use_threads(governor.cores)  # the next run in this process starts from all cores
         meta.update(status=status, error=error, wall_time_s=round(time.perf_counter() - t0, 3),
+                    cpu_time_s=round(_cpu_seconds() - cpu0, 3),
                     peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
                     samples_written=run_dir.sampler.filled, finished=_now())
         run_dir.write_probes()
