@@ -176,10 +176,6 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
                 else NullProgress(case.run.end_time))
     if observer is not None:
         progress.hooks.append(lambda: observer(progress))
-    # once per process: the solver's start-up (numba kernels loaded from the cache), off the run's clock
-    t_prepare = time.perf_counter()
-    solver.prepare(case, settings)
-    meta["startup_s"] = round(time.perf_counter() - t_prepare, 3)
     t0 = time.perf_counter()
     cpu0 = _cpu_seconds()
     status, error, exc = "complete", None, None
@@ -187,6 +183,12 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
     try:
         if threads is not None:
             use_threads(threads)
+        # once per process: the solver's start-up (numba kernels loaded from the cache), off the run's
+        # clock; inside the try, so that a start-up that fails is a failed run with its reason
+        solver.prepare(case, settings)
+        meta["startup_s"] = round(time.perf_counter() - t0, 3)
+        t0, cpu0 = time.perf_counter(), _cpu_seconds()
+        if threads is not None:
             governor = ThreadGovernor(threads, auto=is_auto())
             progress.hooks.append(governor.poll)
         result = solver.run(case, settings, run_dir, progress)
