@@ -175,7 +175,6 @@ class LevelSetSolver(Solver):
         from dataclasses import replace
         from pathlib import Path
 
-        from workbench.execution.progress import NullProgress
         from workbench.rundir.directory import RunDirectory
 
         _KERNELS_LOADED = True
@@ -186,13 +185,23 @@ class LevelSetSolver(Solver):
         try:
             with tempfile.TemporaryDirectory(prefix="workbench-levelset-warm-") as tmp:
                 run_dir = RunDirectory(Path(tmp), tiny)
-                LevelSetRun(tiny, {**settings, "resolution": coarse}, run_dir, NullProgress(end)).execute()
+                LevelSetRun(tiny, {**settings, "resolution": coarse}, run_dir, _Unseen()).execute()
         except Exception:  # noqa: BLE001 - a warm-up only; the real run reports its own errors
             pass
 
 
 #: set by LevelSetSolver.prepare once this process has loaded the kernels
 _KERNELS_LOADED = False
+
+
+class _Unseen:
+    """The warm-up run's progress: nothing is shown (the runner's progress belongs to the real run)."""
+
+    def message(self, text: str) -> None:
+        pass
+
+    def update(self, t_sim: float, info: str = "") -> None:
+        pass
 
 
 class LevelSetRun:
