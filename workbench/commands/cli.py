@@ -83,7 +83,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_settings(args) -> int:
-    from .settings import settings_listing, write_docs_tables
+    from .settings import generated_table, settings_listing, write_docs_tables
 
     if args.write_docs:
         for path in args.write_docs:
@@ -93,9 +93,7 @@ def cmd_settings(args) -> int:
     if args.solver is None:
         raise InputError(None, "SOLVER", "no solver named", "a solver name (workbench doctor lists them)")
     if args.markdown:
-        from workbench.solvers.registry import get_solver
-
-        print(get_solver(args.solver).settings.markdown())
+        print(generated_table(args.solver))
         return 0
     case = None
     if args.case:

@@ -15,7 +15,7 @@ from pathlib import Path
 from workbench.errors import InputError
 from workbench.files import atomic_write_text
 from workbench.solvers.registry import get_solver
-from workbench.solvers.settings import markdown_table
+from workbench.solvers.settings import markdown_table, value_text
 
 
 def settings_listing(solver_name: str, case=None, profile: str = "default", width: int = 100) -> str:
@@ -28,20 +28,12 @@ def settings_listing(solver_name: str, case=None, profile: str = "default", widt
     if case is not None:
         head += f" (defaults for {case.name}, profile {profile})"
     lines = [head, "override one with --set NAME=VALUE (values in TOML: 0.2, true, \"text\")", ""]
-    for s, row in zip(table, table.rows()):
-        default = row["default"] if resolved is None else _shown(resolved[s.name])
-        unit = f" in {row['unit']}" if row["unit"] else ""
-        lines.append(f"{s.name}: {row['type']}{unit}, default {default}; allowed: {row['allowed']}")
-        lines.extend(textwrap.wrap(row["help"], width=width, initial_indent="    ", subsequent_indent="    "))
+    for s in table:
+        default = s.default_shown() if resolved is None else value_text(resolved[s.name])
+        unit = f" in {s.unit}" if s.unit else ""
+        lines.append(f"{s.name}: {s.type_name}{unit}, default {default}; allowed: {s.allowed()}")
+        lines.extend(textwrap.wrap(s.help, width=width, initial_indent="    ", subsequent_indent="    "))
     return "\n".join(lines)
-
-
-def _shown(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 BLOCK = re.compile(r"(<!-- settings: (?P<name>[\w. -]+?) -->\n)(?P<body>.*?)(<!-- /settings -->)", re.S)

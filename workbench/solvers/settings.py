@@ -48,12 +48,10 @@ class Setting:
     maximum_open: bool = False
     #: the default in words, where it is a function of the case
     default_text: str = ""
-    #: None is an allowed value (e.g. "not set"); only with kind = object
-    allows_none: bool = False
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS and self.kind is not object:
-            raise TypeError(f"setting {self.name}: kind must be one of bool, int, float, str, object")
+        if self.kind not in KINDS:
+            raise TypeError(f"setting {self.name}: kind must be one of bool, int, float, str")
         if self.choices and self.kind is not str:
             raise TypeError(f"setting {self.name}: choices are for text settings")
 
@@ -73,9 +71,9 @@ class Setting:
             return self.default_text
         d = self.default
         if isinstance(d, dict):
-            rest = ", ".join(f"{k}: {_value_text(v)}" for k, v in d.items() if k != "default")
-            return f"{_value_text(d['default'])} ({rest})" if rest else _value_text(d["default"])
-        return _value_text(d)
+            rest = ", ".join(f"{k}: {value_text(v)}" for k, v in d.items() if k != "default")
+            return f"{value_text(d['default'])} ({rest})" if rest else value_text(d["default"])
+        return value_text(d)
 
     # ---- the checks ---------------------------------------------------------------------------------
 
@@ -83,11 +81,14 @@ class Setting:
     def key(self) -> str:
         return f"--set {self.name}"
 
+    @property
+    def type_name(self) -> str:
+        """The type as the listing and the docs name it."""
+        return TYPE_NAMES[self.kind]
+
     def coerce(self, value: Any) -> Any:
         """``value`` as this setting's type (an integer stands for a number), or InputError."""
         kind = self.kind
-        if kind is object:
-            return value
         if value is None:
             raise InputError(None, self.key, "has no value (None)", KINDS[kind])
         if kind is bool:
@@ -119,7 +120,7 @@ class Setting:
         if self.choices:
             return " | ".join(self.choices)
         lo, hi = self.minimum, self.maximum
-        noun = "an integer" if self.kind is int else "a number" if self.kind is float else KINDS.get(self.kind, "any value")
+        noun = KINDS[self.kind]
         lo_op = "<" if self.minimum_open else "<="
         hi_op = "<" if self.maximum_open else "<="
         if lo is not None and hi is not None:
@@ -136,7 +137,7 @@ class Setting:
             if value not in self.choices:
                 raise InputError(None, self.key, f"unknown value {shown(value)}", self.allowed())
             return
-        if self.kind not in (int, float) or (value is None and self.allows_none):
+        if self.kind not in (int, float):
             return
         lo, hi = self.minimum, self.maximum
         below = lo is not None and (value <= lo if self.minimum_open else value < lo)
@@ -159,7 +160,8 @@ def _number_text(x: float) -> str:
     return f"{x:g}"
 
 
-def _value_text(v: Any) -> str:
+def value_text(v: Any) -> str:
+    """A setting's value as the listing and the docs show it (TOML-like: true, 0.2, "text")."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -211,15 +213,8 @@ class SettingTable:
             raise TypeError(f"no such settings: {', '.join(sorted(unknown))}")
         return SettingTable(*(replace(s, default=defaults[s.name]) if s.name in defaults else s for s in self))
 
-    def changed(self, name: str, **fields: Any) -> "SettingTable":
-        """This table with some fields of one setting changed (its help, bounds, ...)."""
-        return SettingTable(*(replace(s, **fields) if s.name == name else s for s in self))
-
     def defaults(self, case, profile: str) -> dict[str, Any]:
         return {s.name: s.default_for(case, profile) for s in self}
-
-    def help(self) -> dict[str, str]:
-        return {s.name: s.help for s in self}
 
     def apply(self, settings: dict[str, Any], overrides: dict[str, Any], solver: str) -> dict[str, Any]:
         """``settings`` updated by ``overrides``, each named, coerced to its type; unknown names refused."""
@@ -236,11 +231,6 @@ class SettingTable:
         for s in self:
             if s.name in settings:
                 s.check(settings[s.name])
-
-    def rows(self) -> list[dict[str, str]]:
-        """One row per setting: name, type, default, allowed, unit, help (the listing and the docs)."""
-        return [{"name": s.name, "type": TYPE_NAMES.get(s.kind, "any"), "default": s.default_shown(),
-                 "allowed": s.allowed(), "unit": s.unit, "help": s.help} for s in self]
 
     def markdown(self) -> str:
         """The table as Markdown (docs/*.md carry it between generated-table markers)."""
@@ -267,7 +257,7 @@ def markdown_table(tables: dict[str, SettingTable]) -> str:
     for name in names:
         s = first[name]
         defaults = [cell(t[name].default_shown()) if name in t else "-" for t in tables.values()]
-        lines.append(f"| `{name}` | {TYPE_NAMES.get(s.kind, 'any')} | " + " | ".join(defaults)
+        lines.append(f"| `{name}` | {s.type_name} | " + " | ".join(defaults)
                      + f" | {cell(s.allowed())} | {s.unit or '-'} | {cell(s.help)} |")
     return "\n".join(lines)
 
@@ -313,5 +303,5 @@ def resolution(default: Any, help: str, default_text: str = "") -> Setting:
     return positive("resolution", default, help, "m", default_text=default_text)
 
 
-__all__ = ["Setting", "SettingTable", "number", "positive", "fraction", "integer", "flag", "choice", "text",
+__all__ = ["Setting", "SettingTable", "value_text", "number", "positive", "fraction", "integer", "flag", "choice", "text",
            "resolution"]

@@ -348,16 +348,16 @@ class LevelSetRun:
         xs = np.arange(g.nx + 1) * g.dx
         ys = np.arange(g.ny + 1) * g.dy
         X, Y = np.meshgrid(xs, ys, indexing="ij")
-        points = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+        points = np.column_stack([X.ravel(), Y.ravel()])
         i, j = np.meshgrid(np.arange(g.nx), np.arange(g.ny), indexing="ij")
         i, j = i.ravel(), j.ravel()
         n = g.ny + 1
         quads = np.column_stack([i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1])
         uc, vc = centre_velocity(st.u, st.v)
         wet = st.phi > 0.0
-        vel = np.column_stack([np.where(wet, uc, 0.0).ravel(), np.where(wet, vc, 0.0).ravel(), np.zeros(g.n_cells)])
+        vel = np.column_stack([np.where(wet, uc, 0.0).ravel(), np.where(wet, vc, 0.0).ravel()])
         pressure = self.case.fluid.density * np.where(wet, st.kinematic_pressure, 0.0)
-        write_cell_field(self.run_dir.snapshot_dir, t, points[:, :2], quads, pressure.ravel(), vel,
+        write_cell_field(self.run_dir.snapshot_dir, t, points, quads, pressure.ravel(), vel,
                          wet.ravel().astype(float), extra={"phi": st.phi.ravel().copy()})
 
     def check_health(self, t: float, step: int, area: float) -> None:
