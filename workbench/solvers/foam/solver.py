@@ -75,8 +75,10 @@ class OpenFOAMSolver(Solver):
     colour = "tab:red"
     settings = SettingTable(
         resolution({"default": 0.005, "quick": 0.01}, "cell size (square cells, rounded to fit the tank)"),
-        integer("processes", {"default": 0, "quick": 1}, "MPI processes for interFoam: 0 = the idle cores at the "
-                "start (all on a quiet machine), 1 = serial (no decomposition)", minimum=0),
+        # the quick profile too: at 10 mm two ranks give 1.3-1.7x, the first impacts within 1.5 standard
+        # deviations of the serial runs' ensemble (docs/openfoam.md, "Both cores in the quick profile")
+        integer("processes", 0, "MPI processes for interFoam: 0 = the idle cores at the start (all on a quiet "
+                "machine), 1 = serial (no decomposition)", minimum=0),
         # the interface Courant number (0.5) and the probe interval then bind: the same answers in
         # fewer steps (docs/openfoam.md, "Fewer time steps")
         number("max_courant", 1.0, "maxCo of the adjustable time step", minimum=0.0, maximum=5.0, minimum_open=True),

@@ -244,8 +244,9 @@ class MPSEnhancedSolver(MPSSolver):
     variant = "enhanced"
     #: 2: the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) at a compact radius in the PPE and
     #: the viscous term, instead of Eq. (8) at 4 l0; 3: the pressure solve to a relative residual of
-    #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part")
-    version = "3"
+    #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part"); 4: the Courant number 0.3
+    #: instead of 0.2 (docs/mps.md, "Speed, issue 25, third part")
+    version = "4"
     plan_order = 35
     report_order = 25
     reference_rank = 15
@@ -267,7 +268,11 @@ class MPSEnhancedSolver(MPSSolver):
         # the pressure solve's relative residual (the paper's schemes: 1e-8): 1e-7 changes the
         # pressure by ~1e-5 Pa and saves about one CG iteration in eight (docs/mps.md, "Speed, issue
         # 25, second part")
-        ppe_tolerance=1.0e-7)
+        ppe_tolerance=1.0e-7,
+        # dt = 0.3 l0 / max|u| instead of 0.2: 30 % fewer steps in the violent phase (the splashes set
+        # max|u|), the same bits while dt_max binds (the first two seconds of case1 at 6 mm), the
+        # later impacts within the scheme's scatter (docs/mps.md, "Speed, issue 25, third part")
+        courant=0.3)
 
 
 __all__ = ["MPSSolver", "MPSTraditionalSolver", "MPSEnhancedSolver", "default_resolution"]
