@@ -5,8 +5,6 @@ Only data taken from a cited publication belongs here; nothing is fitted to our 
 
 from __future__ import annotations
 
-import numpy as np
-
 # The Martin & Moyce (1952) surge-front data, its release delay and the band every solver is held to
 # live in the package, where the verification table uses them too (one source).
 from workbench.verification.published import (DAM_BREAK_WIDTH, MARTIN_MOYCE_FRONT_TOLERANCE,  # noqa: E402,F401

@@ -12,7 +12,7 @@ import pytest
 from workbench.model.case import load_case
 from workbench.errors import InputError
 from workbench.execution.runner import run_case
-from workbench.solvers.threads import ThreadGovernor, idle_cores, thread_count
+from workbench.solvers.threads import ThreadGovernor, idle_cores
 
 
 def test_fixed_thread_count_is_used_and_recorded(runs_root, monkeypatch):
