@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 import pyamg
 import scipy.sparse as sp
-from numba import njit, prange
+from numba import njit
 
 from workbench.solvers.sparse import SolveStatistics
 
@@ -43,18 +43,19 @@ from workbench.solvers.sparse import SolveStatistics
 # ---- CSR kernels (diagonal first in every row) ----------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
-def csr_multiply(indptr, indices, data, x, out):
-    """out = A x."""
-    for i in prange(indptr.shape[0] - 1):
-        s = 0.0
-        for k in range(indptr[i], indptr[i + 1]):
-            s += data[k] * x[indices[k]]
-        out[i] = s
-
-
 @njit(cache=True)
-def _serial_multiply(indptr, indices, data, x, out):
+def csr_multiply(indptr, indices, data, x, out):
+    """out = A x, one row after another.
+
+    Serial on purpose: at this size (a few thousand rows, ~12 entries a row, ~0.07 ms) a parallel
+    loop over the rows costs more than it saves under the passive OpenMP wait policy the solvers set
+    (workbench/solvers/__init__.py): the threads sleep between regions and take longer to wake than
+    the product takes. Measured on one step's matrix of case1 at 6 mm, two threads, solves in
+    isolation: 0.73-0.75 of the time of the same CG with a ``prange`` product. In a run (the first
+    second of case1, whole process, 4 pairs in turn) it made no measurable difference (0.99,
+    0.88-1.08): there the threads are still awake from the neighbour passes. It stays as the one
+    product of the solver (it was two); the same row sums in the same order, hence the same bits
+    (docs/mps.md, "Speed, issue 25, third part")."""
     for i in range(indptr.shape[0] - 1):
         s = 0.0
         for k in range(indptr[i], indptr[i + 1]):
@@ -174,13 +175,13 @@ def v_cycle(f_indptr, f_indices, f_data, sizes, vector_offsets,
         solution[:] = 0.0
         forward_sweep(ip, ix, d, work_rhs[offset:offset + size], solution)
         residual = work_residual[offset:offset + size]
-        _serial_multiply(ip, ix, d, solution, residual)
+        csr_multiply(ip, ix, d, solution, residual)
         for i in range(size):
             residual[i] = work_rhs[offset + i] - residual[i]
         coarse_size = sizes[level + 1]
         coarse_offset = vector_offsets[level + 1]
         rip = r_indptr[r_row_offsets[level]:r_row_offsets[level] + coarse_size + 1]
-        _serial_multiply(rip, r_indices[r_entry_offsets[level]:], r_data[r_entry_offsets[level]:], residual,
+        csr_multiply(rip, r_indices[r_entry_offsets[level]:], r_data[r_entry_offsets[level]:], residual,
                          work_rhs[coarse_offset:coarse_offset + coarse_size])
     last = vector_offsets[n_levels - 1]
     size = sizes[n_levels - 1]
@@ -196,7 +197,7 @@ def v_cycle(f_indptr, f_indices, f_data, sizes, vector_offsets,
         coarse_offset = vector_offsets[level + 1]
         correction = work_residual[offset:offset + size]
         pip = p_indptr[p_row_offsets[level]:p_row_offsets[level] + size + 1]
-        _serial_multiply(pip, p_indices[p_entry_offsets[level]:], p_data[p_entry_offsets[level]:],
+        csr_multiply(pip, p_indices[p_entry_offsets[level]:], p_data[p_entry_offsets[level]:],
                          work_solution[coarse_offset:coarse_offset + coarse_size], correction)
         for i in range(size):
             work_solution[offset + i] += correction[i]
@@ -213,7 +214,7 @@ def v_cycle(f_indptr, f_indices, f_data, sizes, vector_offsets,
 @njit(cache=True)
 def relative_residual(indptr, indices, data, x, b):
     r = np.empty(b.shape[0])
-    _serial_multiply(indptr, indices, data, x, r)
+    csr_multiply(indptr, indices, data, x, r)
     num = 0.0
     den = 0.0
     for i in range(b.shape[0]):
