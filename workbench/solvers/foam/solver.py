@@ -75,8 +75,9 @@ class OpenFOAMSolver(Solver):
     colour = "tab:red"
     settings = SettingTable(
         resolution({"default": 0.005, "quick": 0.01}, "cell size (square cells, rounded to fit the tank)"),
-        # the quick profile too: at 10 mm two ranks give 1.3-1.7x, the first impacts within 1.5 standard
-        # deviations of the serial runs' ensemble (docs/openfoam.md, "Both cores in the quick profile")
+        # the quick profile too: at 10 mm two ranks gave 1.1-1.6x a run (1.19x over the quick plan's
+        # interFoam runs), the first impacts within 1.5 standard deviations of the serial runs'
+        # ensemble (docs/openfoam.md, "Both cores in the quick profile")
         integer("processes", 0, "MPI processes for interFoam: 0 = the idle cores at the start (all on a quiet "
                 "machine), 1 = serial (no decomposition)", minimum=0),
         # the interface Courant number (0.5) and the probe interval then bind: the same answers in

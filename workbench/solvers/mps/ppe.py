@@ -182,7 +182,7 @@ def v_cycle(f_indptr, f_indices, f_data, sizes, vector_offsets,
         coarse_offset = vector_offsets[level + 1]
         rip = r_indptr[r_row_offsets[level]:r_row_offsets[level] + coarse_size + 1]
         csr_multiply(rip, r_indices[r_entry_offsets[level]:], r_data[r_entry_offsets[level]:], residual,
-                         work_rhs[coarse_offset:coarse_offset + coarse_size])
+                     work_rhs[coarse_offset:coarse_offset + coarse_size])
     last = vector_offsets[n_levels - 1]
     size = sizes[n_levels - 1]
     for i in range(size):
@@ -198,7 +198,7 @@ def v_cycle(f_indptr, f_indices, f_data, sizes, vector_offsets,
         correction = work_residual[offset:offset + size]
         pip = p_indptr[p_row_offsets[level]:p_row_offsets[level] + size + 1]
         csr_multiply(pip, p_indices[p_entry_offsets[level]:], p_data[p_entry_offsets[level]:],
-                         work_solution[coarse_offset:coarse_offset + coarse_size], correction)
+                     work_solution[coarse_offset:coarse_offset + coarse_size], correction)
         for i in range(size):
             work_solution[offset + i] += correction[i]
         if level == 0:
