@@ -76,7 +76,7 @@ class MacGrid:
 
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mirror(m, n, kind):
     """Index and sign of entry ``m`` of a line of ``n`` values continued across the walls."""
     if kind == EVEN:
@@ -93,7 +93,7 @@ def mirror(m, n, kind):
     return m, 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def value_at(q, i, j, axis, k, kind):
     """q at (i + k, j) (axis 0) or (i, j + k) (axis 1), mirrored across the walls."""
     if axis == 0:
