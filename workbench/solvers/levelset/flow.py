@@ -56,7 +56,7 @@ def wet_faces(phi):
     return wu, wv
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _push_unknown_neighbours(i, j, layer, first_i, last_i, first_j, last_j, cand, nc):
     """Append the not yet reached neighbours of face (i, j) to cand (marked -2 so they enter once)."""
     for d in range(4):
@@ -200,7 +200,7 @@ def advect_velocity(u, v, u_layer, v_layer, dx, dy, dt):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _laplacian(q, i, j, dx, dy, kind_x, kind_y):
     c = q[i, j]
     return ((value_at(q, i, j, 0, -1, kind_x) - 2.0 * c + value_at(q, i, j, 0, 1, kind_x)) / (dx * dx)

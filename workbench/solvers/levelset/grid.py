@@ -76,6 +76,12 @@ class MacGrid:
 
 
 
+# ``mirror`` and ``value_at`` are the wall path of the stencils (a few cells a row use them) and are
+# called, not inlined (``inline="always"``) like the helpers around them: numba's IR inlining copied
+# them into every stencil of every ``prange`` body, and its parfor passes over those bodies were most
+# of a 2-minute cold compile of the package (53 s without; the run time and the bits the same;
+# docs/levelset.md, "Compiling the kernels on a fresh clone"). The interior helpers stay inlined:
+# called instead, they made a run 1.4-1.6 times slower.
 @njit(cache=True)
 def mirror(m, n, kind):
     """Index and sign of entry ``m`` of a line of ``n`` values continued across the walls."""

@@ -48,7 +48,7 @@ def localize(phi, gamma2):  # Eq. (17)
             flat[k] = -gamma2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cutoff_value(phi, gamma1, gamma2):  # Eq. (19)
     """C(phi): 1 for |phi| < gamma1, the cubic (19b) between gamma1 and gamma2, 0 beyond gamma2."""
     a = abs(phi)
@@ -70,7 +70,7 @@ def cutoff(phi, gamma1, gamma2):  # Eq. (19)
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def smoothed_sign(phi0, eps):  # Eq. (22)
     """S_eps(phi0) = phi0 / sqrt(phi0^2 + eps^2)."""
     return phi0 / math.sqrt(phi0 * phi0 + eps * eps)
@@ -157,7 +157,7 @@ def advance_levelset(phi, uc, vc, dt, cells, dx, dy, gamma1, gamma2):  # Eqs. (1
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def godunov_gradient(a, b, c, d, sign):
     """|grad phi| from one-sided derivatives a = D-x, b = D+x, c = D-y, d = D+y, upwind for ``sign``."""
     if sign > 0.0:
@@ -169,7 +169,7 @@ def godunov_gradient(a, b, c, d, sign):
     return math.sqrt(gx + gy)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def minmod(a, b):
     if a * b <= 0.0:
         return 0.0
@@ -198,7 +198,7 @@ def interface_distance(pm1, p0, p1, p2, h):
     return h * p0 / (p0 - p1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _line(q, i, j, axis, k):
     m, _ = mirror((i if axis == 0 else j) + k, q.shape[axis], EVEN)
     return q[m, j] if axis == 0 else q[i, m]
@@ -225,7 +225,7 @@ def subcell_distances(phi0, cells, dx, dy):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _second_difference(q, i, j, axis, k, h):
     return (_line(q, i, j, axis, k - 1) - 2.0 * _line(q, i, j, axis, k) + _line(q, i, j, axis, k + 1)) / (h * h)
 
@@ -306,7 +306,7 @@ def reinitialize(phi, cells, n_steps, dtau, eps, dx, dy, gamma2, subcell_fix):  
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _triangle_fraction(a, b, c):
     """Fraction of a triangle where the linear interpolant of vertex values a, b, c is > 0."""
     if a >= 0.0 and b >= 0.0 and c >= 0.0:

@@ -42,7 +42,7 @@ from numba import njit, prange
 from workbench.solvers.sparse import SolveStatistics, colour_gauss_seidel_sweep
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ghost_fraction(phi_water, phi_air, theta_min):
     """theta: where the surface lies between a water centre (0) and an air centre (1)."""
     theta = phi_water / (phi_water - phi_air)

@@ -5,12 +5,6 @@ are blended with weights that favour the smoothest one, giving fifth order in sm
 non-oscillatory behaviour at kinks (the level set near the band edge, a velocity jump at a jet).
 The same routine serves the level-set transport Eq. (18), the re-initialization Eq. (23) and the
 momentum advection.
-
-These helpers, like every small kernel of the level-set package, are plain ``@njit`` functions and
-not ``inline="always"``: numba's IR inlining of the stencils into the ``prange`` bodies made the
-cold compile of the package take ~2 minutes (its parfor passes copy the whole inlined body), against
-~40 s with calls that LLVM inlines after numba's passes; the results are the same bits
-(docs/levelset.md, "Compiling the kernels on a fresh clone").
 """
 
 from __future__ import annotations
@@ -37,7 +31,7 @@ def weno5(v1, v2, v3, v4, v5):
             + a3 * (v3 / 3.0 + 5.0 / 6.0 * v4 - v5 / 6.0)) / tot
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stencil7(q, i, j, axis, kind):
     """q at offsets -3..3 from (i, j) along ``axis``, mirrored across the walls where needed."""
     c = i if axis == 0 else j
@@ -50,7 +44,7 @@ def stencil7(q, i, j, axis, kind):
             value_at(q, i, j, axis, 2, kind), value_at(q, i, j, axis, 3, kind))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def weno5_derivatives(q, i, j, axis, kind, h):
     """(left-biased D-, right-biased D+) WENO5 derivatives of q along ``axis`` at (i, j)."""
     qm3, qm2, qm1, q0, qp1, qp2, qp3 = stencil7(q, i, j, axis, kind)
@@ -63,7 +57,7 @@ def weno5_derivatives(q, i, j, axis, kind, h):
     return weno5(d1, d2, d3, d4, d5), weno5(d6, d5, d4, d3, d2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def upwind_derivative(q, i, j, axis, kind, h, speed):
     """The WENO5 derivative of q along ``axis`` taken from the upwind side of ``speed``."""
     qm3, qm2, qm1, q0, qp1, qp2, qp3 = stencil7(q, i, j, axis, kind)
