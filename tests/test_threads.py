@@ -12,7 +12,7 @@ import pytest
 from workbench.model.case import load_case
 from workbench.errors import InputError
 from workbench.execution.runner import run_case
-from workbench.solvers.threads import ThreadGovernor, idle_cores
+from workbench.solvers.threads import ThreadGovernor, ThreadTrial, idle_cores, threads_held_longest
 
 
 def test_fixed_thread_count_is_used_and_recorded(runs_root, monkeypatch):
@@ -80,13 +80,79 @@ def test_governor_counts_other_processes_not_its_own_threads(monkeypatch):
     ])
     gov = ThreadGovernor.__new__(ThreadGovernor)
     monkeypatch.setattr(gov, "_sample", lambda: next(samples), raising=False)
-    ThreadGovernor.__init__(gov, 4, auto=True, interval=0.0)
+    ThreadGovernor.__init__(gov, 4, auto=True, interval=0.0, trials=False)  # the idle cores only
     clock = iter([10.0, 20.0, 30.0, 40.0])
     monkeypatch.setattr("workbench.solvers.threads.time.perf_counter", lambda: next(clock) + 1e-9)
     for _ in range(4):
         gov.poll()
     assert set_to == [2, 3, 4]
     assert [n for _, n in gov.changes] == [4, 2, 3, 4]
+
+
+def _trial_with_step_times(trial: ThreadTrial, seconds_per_step: dict[int, float]) -> int:
+    """Drive a trial with a fake clock whose steps take ``seconds_per_step[threads]``; its choice."""
+    now = 0.0
+    for _ in range(10_000):
+        now += seconds_per_step[trial.threads]
+        chosen = trial.step(now)
+        if chosen is not None:
+            return chosen
+    raise AssertionError("the trial never ended")
+
+
+@pytest.mark.parametrize("many_ms, one_ms, expected", [
+    (11.1, 1.9, 1),  # the level set's quick grid on this machine: two threads 5.8x slower
+    (6.2, 7.5, 2),  # mps-enhanced at 6 mm: two threads 17 % faster
+    (7.0, 7.5, 1),  # 7 % faster: not worth the second core (margin 10 %)
+    (5.0, 5.0, 1),  # the same: one thread
+])
+def test_thread_trial_keeps_the_faster_count_and_more_threads_only_when_they_pay(many_ms, one_ms, expected):
+    trial = ThreadTrial(2, phase_steps=5, phase_seconds=0.25)
+    assert trial.threads == 2  # the idle cores first, then one, in turn
+    assert _trial_with_step_times(trial, {2: many_ms / 1000, 1: one_ms / 1000}) == expected
+    summary = trial.summary()
+    assert summary["chosen"] == expected
+    assert summary["ms_per_step"] == pytest.approx([many_ms, one_ms], rel=1e-6)
+    assert [len(v) for v in trial.seconds_per_step.values()] == [2, 2]  # two phases each
+
+
+def test_thread_trial_phases_need_both_steps_and_wall_time():
+    """A phase lasts at least phase_steps steps and phase_seconds: 1 ms steps -> 250 steps a phase."""
+    trial = ThreadTrial(2, phase_steps=5, phase_seconds=0.25)
+    now, steps = 0.0, 0
+    while trial.phase == 0:
+        now += 0.001
+        steps += 1
+        trial.step(now)
+    assert 250 <= steps <= 252
+
+
+def test_governor_trial_sets_the_counts_in_turn_and_keeps_the_choice(monkeypatch):
+    """With two idle cores the governor runs a trial on the run's own steps (fake clock: a step takes
+    11 ms on two threads, 2 ms on one), then keeps one thread until the retrial time."""
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
+    monkeypatch.setattr("workbench.solvers.threads.use_threads", lambda n: None)
+    gov = ThreadGovernor(2, auto=True, interval=1e9, retrial_seconds=100.0, skip_steps=2)
+    clock = [0.0]
+    monkeypatch.setattr("workbench.solvers.threads.time.perf_counter", lambda: clock[0])
+    seen = []
+    for _ in range(2000):
+        clock[0] += 0.011 if gov.threads == 2 else 0.002
+        gov.poll()
+        seen.append(gov.threads)
+    assert len(gov.trials) == 1
+    assert gov.trials[0][1]["chosen"] == 1
+    assert gov.threads == 1 and seen[-1] == 1
+    assert [n for _, n in gov.changes] == [2, 1, 2, 1]  # the trial's phases, then its choice held
+    clock[0] += 100.0  # past the retrial time: a new trial starts with the idle cores
+    gov.poll()
+    assert gov.trial is not None and gov.threads == 2
+
+
+def test_thread_count_held_longest():
+    assert threads_held_longest([(0.0, 2), (0.8, 1), (1.1, 2), (1.3, 1)], 20.0) == 1
+    assert threads_held_longest([(0.0, 2), (0.8, 1), (1.1, 2), (1.3, 1), (1.6, 2)], 9.0) == 2
+    assert threads_held_longest([(0.0, 1)], 0.0) == 1
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two cores")

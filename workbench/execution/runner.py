@@ -37,7 +37,7 @@ from .progress import NullProgress, Progress
 from workbench.rundir.directory import (META, RunDirectory, RunRecord, default_runs_root, git_commit, is_complete, run_key)
 from workbench.solvers.base import Solver, ensemble_member
 from workbench.solvers.registry import get_solver
-from workbench.solvers.threads import ThreadGovernor, is_auto, thread_count, use_threads
+from workbench.solvers.threads import ThreadGovernor, is_auto, thread_count, threads_held_longest, use_threads
 
 
 @dataclass
@@ -213,6 +213,9 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
         progress.close()
         if governor is not None:
             meta["thread_changes"] = governor.changes  # (wall s, threads) from the start
+            meta["thread_trials"] = governor.trials  # (wall s, ms a step under each count, choice)
+            # the run's thread count: the one in force longest (the start's may have been a trial's)
+            meta["threads"] = threads_held_longest(governor.changes, time.perf_counter() - t0)
             use_threads(governor.cores)  # the next run in this process starts from all cores
         meta.update(status=status, error=error, wall_time_s=round(time.perf_counter() - t0, 3),
                     cpu_time_s=round(_cpu_seconds() - cpu0, 3),

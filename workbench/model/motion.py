@@ -212,8 +212,9 @@ class TankMotion:
         For sway this is the whole body force (it is uniform over the tank).
         """
         t = np.asarray(t, dtype=float)
-        k = self.kinematics(t)
-        return _rotate(self.g_lab - k.acceleration, -k.angle)
+        # only the two histories it needs (the in-house solvers call this twice a step: all nine of
+        # kinematics() were ~3 % of an MPS step); the same formulas, hence the same bits
+        return _rotate(self.g_lab - self.acceleration(t), -self.angle(t))
 
     def describe(self) -> str:
         s = self.spec

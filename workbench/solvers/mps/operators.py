@@ -525,12 +525,18 @@ def collision_velocity_change(pos, vel, kind, start, nbr, n_fluid, distance, res
     (1 + e) of its normal relative velocity (shared equally between two fluid particles; taken
     wholly by the fluid particle against a wall or dummy particle). Jacobi form: every pair is
     judged on the velocities before the collisions, so the result does not depend on the order.
-    Returns the number of colliding pairs seen from the fluid side."""
-    hits = np.zeros(n_fluid, np.int64)
+    Returns the number of colliding pairs seen from the fluid side.
+
+    One parallel region: the count is a scalar reduction of the loop. (It was an array of counts,
+    zeroed and summed: numba made those two more parallel regions, and under the passive OpenMP wait
+    policy each region wakes the threads again, which made this kernel slower on two threads than on
+    one; docs/mps.md, "Speed, issue 25, fourth part".)"""
+    hits = 0
     d2 = distance * distance
     for i in prange(n_fluid):
         ax = 0.0
         ay = 0.0
+        seen = 0
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             dx = pos[j, 0] - pos[i, 0]
@@ -547,13 +553,51 @@ def collision_velocity_change(pos, vel, kind, start, nbr, n_fluid, distance, res
             share = 0.5 * (1.0 + restitution) if kind[j] == FLUID else (1.0 + restitution)
             ax -= share * vn * nx
             ay -= share * vn * ny
-            hits[i] += 1
+            seen += 1
         dv[i, 0] = ax
         dv[i, 1] = ay
-    return hits.sum()
+        hits += seen
+    return hits
 
 
 # ---- bookkeeping of the step (no model: the time-step rule's speeds, the state check, dummy pressure) --
+
+
+@njit(cache=True)
+def explicit_update(pos, vel, n_fluid, force, viscous, nu, dt):
+    """u* = u + dt (f + nu <lap u>), r* = r + dt u* on the fluid particles, in place (step 1 of the
+    module docstring of ``simulation``). ``force`` has one row for a uniform body force, else one per
+    fluid particle; ``viscous`` is ignored for ``nu`` = 0. The NumPy expressions it replaces term by
+    term in the same order (the same bits): four array temporaries a step fewer."""
+    per_particle = force.shape[0] > 1
+    for i in range(n_fluid):
+        row = i if per_particle else 0
+        for d in range(2):
+            a = force[row, d] + nu * viscous[i, d] if nu > 0.0 else force[row, d]
+            vel[i, d] += dt * a
+            pos[i, d] += dt * vel[i, d]
+
+
+@njit(cache=True)
+def pressure_correction(pos, vel, gradient, n_fluid, dt, rho):
+    """u = u* - dt / rho <grad p>, r = r* + dt (u - u*) on the fluid particles, in place (step 4);
+    returns max |<grad p>| / rho, the pressure acceleration the time-step rule reads. The NumPy
+    expressions it replaces term by term (the same bits)."""
+    scale = -dt / rho
+    largest = 0.0
+    for i in range(n_fluid):
+        gx = gradient[i, 0]
+        gy = gradient[i, 1]
+        square = gx**2 + gy**2
+        if square > largest:
+            largest = square
+        dux = scale * gx
+        duy = scale * gy
+        vel[i, 0] += dux
+        vel[i, 1] += duy
+        pos[i, 0] += dt * dux
+        pos[i, 1] += dt * duy
+    return np.sqrt(largest) / rho
 
 
 @njit(cache=True)

@@ -203,25 +203,22 @@ class Simulation:
     def explicit_step(self, t: float, dt: float) -> None:
         lattice, lists = self.lattice, self.lists
         self.n_previous, self.n_k = self.n_k, self.n_previous  # keep n^(k-1) for the ECS source
-        accel = self.body_force(t + 0.5 * dt)
+        force = np.ascontiguousarray(self.body_force(t + 0.5 * dt), dtype=float)
         if self.nu > 0.0 and self.one_list:  # n^k and the viscous term in one pass over the one list
             operators.number_density_and_laplacian_of_vector(
                 self.pos, self.vel, lists.short_start, lists.short_nbr, self.n_rows, self.n_fluid, lattice.re_density,
                 lattice.re_laplacian, self.params.kernel, lattice.laplacian_coefficient, self.n_k, self.viscous,
                 self.laplacian)  # Eq. (7); Eq. (8) or HL
-            accel = accel + self.nu * self.viscous
         elif self.nu > 0.0:
             operators.number_density(self.pos, lists.short_start, lists.short_nbr, self.n_rows, lattice.re_density,
                                      self.params.kernel, self.n_k)
             operators.laplacian_of_vector(self.pos, self.vel, lists.long_start, lists.long_nbr, self.n_fluid,
                                           lattice.re_laplacian, self.params.kernel, lattice.laplacian_coefficient,
                                           self.viscous, self.laplacian)  # Eq. (8) or HL
-            accel = accel + self.nu * self.viscous
         else:
             operators.number_density(self.pos, lists.short_start, lists.short_nbr, self.n_rows, lattice.re_density,
                                      self.params.kernel, self.n_k)
-        self.vel[: self.n_fluid] += dt * accel
-        self.pos[: self.n_fluid] += dt * self.vel[: self.n_fluid]
+        operators.explicit_update(self.pos, self.vel, self.n_fluid, force, self.viscous, self.nu, dt)
 
     def fields(self, velocity: np.ndarray) -> Fields:
         lists = self.lists
@@ -325,11 +322,8 @@ class Simulation:
         t0 = timers.add("ppe_solve", t0)
         self._accept_pressure(p, ok, t, step, "pressure equation")
         gradient = self.scheme.pressure_gradient(fields, self.p, self.params)
-        du = (-dt / self.rho) * gradient
-        self.max_pressure_accel = (float(np.sqrt((gradient**2).sum(axis=1).max())) / self.rho
-                                   if len(gradient) else 0.0)
-        self.vel[: self.n_fluid] += du
-        self.pos[: self.n_fluid] += dt * du
+        self.max_pressure_accel = float(operators.pressure_correction(self.pos, self.vel, gradient, self.n_fluid,
+                                                                      dt, self.rho))
         timers.add("gradient_and_correction", t0)
         return self.ppe.stats.last_iterations
 
