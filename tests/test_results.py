@@ -64,8 +64,9 @@ def test_complete_run_is_reused_and_forced_runs_replace_it(fake, runs_root):
     assert not a.reused and a.record.complete
     meta = a.record.meta
     for key in ("case", "solver", "variant", "settings", "resolution", "counts", "steps", "wall_time_s",
-                "status", "error", "package_version", "git_commit"):
+                "status", "error", "package_version", "git_commit", "packages"):
         assert key in meta
+    assert meta["packages"]["numpy"] == np.__version__  # what can change a run's last bits
     df = a.record.probes()
     assert list(df.columns) == ["t", "P1", "P2", "P3", "P4"] and len(df) == 201
     np.testing.assert_allclose(np.diff(df["t"]), 0.001, atol=1e-9)

@@ -128,6 +128,25 @@ def run_case(case: Case, solver_name: str, overrides: dict[str, Any] | None = No
         return _build(case, solver, settings, asked, final, profile, show_progress, observer, lock)
 
 
+#: the packages whose versions can change a run's last bits (and a particle method's chaotic rest)
+NUMERICAL_PACKAGES = ("numpy", "scipy", "numba", "llvmlite", "pyamg")
+
+
+def _numerical_packages() -> dict[str, str | None]:
+    """The installed versions of :data:`NUMERICAL_PACKAGES` (None: not installed), for meta.json: the
+    same code gave the MPS verification checks other values on another machine (docs/mps.md, "Speed,
+    issue 25, fourth part"), and these say what differed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    found: dict[str, str | None] = {}
+    for name in NUMERICAL_PACKAGES:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = None
+    return found
+
+
 def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path, profile: str, show_progress: bool,
            observer: Callable[[Progress], None] | None, lock: RunLock) -> RunOutcome:
     """Build the run in its staging folder (the caller holds the run's lock) and move it into place."""
@@ -161,6 +180,7 @@ def _build(case: Case, solver: Solver, settings: dict, asked: dict, final: Path,
         "git_commit": git_commit(),
         "host": platform.node(),
         "python": platform.python_version(),
+        "packages": _numerical_packages(),
         "pid": os.getpid(),
         "threads": threads,
         "started": _now(),
