@@ -19,8 +19,8 @@ parallel region wakes the sleeping threads, and on this 2-core virtual machine t
 than a small region saves: measured 2026-12-23 (quiet machine, one run each in turn), the level set
 took 2.3-2.7 s on one thread and 9.6-10.2 s on two for 5 s of case1 at 20 mm (1 800 cells), 1.8-2.4
 against 4.4-4.9 s for 1 s at 5 mm (28 800 cells); the MPS schemes were 15-25 % faster on one thread
-at 12 and 9 mm (1 900 and 3 000 particles), even at 7.5 mm (4 000) and ~10 % slower on one at 6 mm
-(5 800). Where the break-even lies depends on the machine (its cores, its virtualisation) and on
+at 12 and 9 mm (1 900 and 3 000 particles), about even at 7.5 mm (4 000) and ~10 % slower on one
+at 6 mm (5 800). Where the break-even lies depends on the machine (its cores, its virtualisation) and on
 the solver, so it is measured on the run's own steps, not set by a size rule: the idle cores
 against one thread, in turn, a few tenths of a second each, the faster kept for a while and then
 measured again. The results do not depend on the thread count (tests/test_threads.py), only the
