@@ -176,6 +176,12 @@ def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], p
     stream.write(f"validate: expected wall time {format_seconds(sum(known))} on this machine from recorded costs"
                  + (f", plus {unknown} run(s) with no recorded cost (first run of that case and solver)" if unknown else "")
                  + "\n")
+    if n_ver:
+        from workbench.verification import UNDECIDED_FACTOR, VERIFICATION_MEMBERS
+
+        stream.write(f"validate: a verification check that one run of a chaotic solver leaves undecided (within a "
+                     f"factor {UNDECIDED_FACTOR:g} of its bound) gets {VERIFICATION_MEMBERS - 1} more ensemble members "
+                     "after the plan\n")
     stream.flush()
 
 
@@ -236,25 +242,51 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
         return 0
 
     t0 = time.perf_counter()
-    interrupted = False
+    results, interrupted = _execute(tasks, [e for e, _ in expected], runs_root, force, jobs, scheduler)
+    if not interrupted and verification:
+        # second pass: members of the checks that a chaotic solver's one run left undecided
+        from workbench.verification import undecided_member_tasks
+
+        more = undecided_member_tasks(results)
+        if more:
+            print_undecided(more)
+            tasks = tasks + more
+            extra, interrupted = _execute(more, [e for e, _ in expected_costs(more, runs_root, force)], runs_root,
+                                          force, jobs, scheduler)
+            results = results + extra
+    problems = [] if interrupted else write_convergence_studies(tasks, runs_root, profile)
+    return _finish(results, tasks, case_names, chosen, profile, runs_root, report_dir, update_baseline,
+                   interrupted, time.perf_counter() - t0, history_dir, baseline_dir, problems)
+
+
+def _execute(tasks: list[RunTask], costs: list, runs_root: Path | None, force: bool, jobs: int,
+             scheduler: str | None) -> tuple[list[TaskResult], bool]:
+    """(results, interrupted): the tasks run here or on a Dask cluster; on Ctrl-C the results so far."""
     done: list[tuple[int, TaskResult]] = []
-    costs = [e for e, _ in expected]
     try:
         if jobs > 1 or scheduler:
             from workbench.execution.cluster import execute_on_cluster
 
-            results = execute_on_cluster(tasks, runs_root, force, costs, on_result=lambda i, r: done.append((i, r)),
-                                         jobs=jobs, scheduler=scheduler)
-        else:
-            results = execute(tasks, runs_root, force, costs, on_result=lambda i, r: done.append((i, r)))
+            return execute_on_cluster(tasks, runs_root, force, costs, on_result=lambda i, r: done.append((i, r)),
+                                      jobs=jobs, scheduler=scheduler), False
+        return execute(tasks, runs_root, force, costs, on_result=lambda i, r: done.append((i, r))), False
     except KeyboardInterrupt:
-        interrupted = True
-        results = [r for _, r in sorted(done, key=lambda item: item[0])]
         print(f"validate: interrupted after {len(done)} of {len(tasks)} runs; building the report of what "
               "finished", file=sys.stderr)
-    problems = [] if interrupted else write_convergence_studies(tasks, runs_root, profile)
-    return _finish(results, tasks, case_names, chosen, profile, runs_root, report_dir, update_baseline,
-                   interrupted, time.perf_counter() - t0, history_dir, baseline_dir, problems)
+        return [r for _, r in sorted(done, key=lambda item: item[0])], True
+
+
+def print_undecided(tasks: list[RunTask], stream=None) -> None:
+    """One line per verification check that one run left undecided, before its members run."""
+    from workbench.verification import UNDECIDED_FACTOR, VERIFICATION_MEMBERS
+
+    stream = stream or sys.stderr
+    checks = list(dict.fromkeys((t.purpose.split(":", 1)[1], t.solver) for t in tasks))
+    stream.write(f"validate: {len(checks)} verification check(s) undecided by one run of a chaotic solver (value "
+                 f"within a factor {UNDECIDED_FACTOR:g} of the bound): {VERIFICATION_MEMBERS - 1} more ensemble "
+                 f"members of each, {len(tasks)} runs\n")
+    for name, solver in checks:
+        stream.write(f"validate:   {name} / {solver}\n")
 
 
 def _finish(results: list[TaskResult], tasks: list[RunTask], case_names: list[str], solvers: list[str], profile: str,

@@ -31,6 +31,7 @@ from workbench.model.motion import TankMotion  # noqa: E402
 from workbench.files import atomic_write_json, atomic_write_text  # noqa: E402
 from workbench.rundir.directory import format_counts, format_resolution, git_commit  # noqa: E402
 from workbench.solvers.registry import report_rank  # noqa: E402
+from workbench.verification import row_verdict  # noqa: E402
 from . import figures  # noqa: E402
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -410,6 +411,11 @@ def _verification_context(rows: list[dict[str, Any]]) -> dict[str, Any]:
                 cells.append({"text": "n/a", "cls": "na", "title": r["note"]})
             elif r["value"] is None:
                 cells.append({"text": "FAIL", "cls": "fail", "title": r["note"]})
+            elif r.get("n_members"):  # an ensemble's verdict: the median and the members' range
+                lo, hi = r["value_range"]
+                verdict = row_verdict(r)
+                cells.append({"text": f"{r['value']:.3g} {r['unit']} ({lo:.3g}-{hi:.3g}, {r['n_inside']}/{r['n_members']})",
+                              "cls": {"pass": "pass", "fail": "fail"}.get(verdict, "warn"), "title": r["note"]})
             else:
                 cells.append({"text": f"{r['value']:.3g} {r['unit']}", "cls": "pass" if r["passed"] else "fail",
                               "title": r["note"] or ("passed" if r["passed"] else "outside the bound")})
@@ -417,7 +423,9 @@ def _verification_context(rows: list[dict[str, Any]]) -> dict[str, Any]:
                       "reason": first["reason"], "spacing": first["spacing_m"], "cells": cells})
     notes = [r for r in rows if r["note"] and r["passed"] is not None]
     return {"solvers": solvers, "rows": table, "notes": notes,
-            "passed": sum(1 for r in rows if r["passed"]), "applicable": sum(1 for r in rows if r["passed"] is not None)}
+            "passed": sum(1 for r in rows if r["passed"]), "applicable": sum(1 for r in rows if r["passed"] is not None),
+            "scatter": sum(1 for r in rows if row_verdict(r) == "scatter"),
+            "members": max([r.get("n_members") or 1 for r in rows] or [1])}
 
 
 def _now() -> str:

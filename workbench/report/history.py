@@ -15,8 +15,11 @@ reference solver at its resolution). So every tracked row carries ``profile``, `
   with the quick baseline or with none. A report lists every metric worse than its baseline by more
   than the tolerance; a row whose resolution or reference differs from the baseline's is listed as
   not compared, never as a regression.
-- ``reports/baselines/<profile>/verification.json``: which verification checks passed; a check that
-  passed at the baseline and fails now is a regression.
+- ``reports/baselines/<profile>/verification.json``: which verification checks passed, with their
+  verdict (pass, fail, or scatter: the ensemble members of a chaotic solver on both sides of the
+  bound, :mod:`workbench.verification`); a check that passed at the baseline and fails now (every
+  member outside the bound) is a regression; one that passed and now lies within its scatter is
+  drift, shown in the report, not a regression.
 """
 
 from __future__ import annotations
@@ -190,7 +193,8 @@ def check_baseline(metrics: dict[str, Any], baseline_dir: Path = BASELINE_DIR) -
 def write_verification_baseline(rows: list[dict[str, Any]], profile: str, baseline_dir: Path = BASELINE_DIR) -> Path:
     path = Path(baseline_dir) / profile / VERIFICATION_BASELINE
     atomic_write_json(path, {"profile": profile, "git_commit": git_commit(),
-                             "rows": [{k: r.get(k) for k in ("solver", "check", "value", "bound", "passed")}
+                             "rows": [{k: r.get(k) for k in ("solver", "check", "value", "bound", "passed", "verdict",
+                                                              "value_range", "n_members", "n_inside") if k in r}
                                       for r in rows]})
     return path
 
@@ -210,13 +214,18 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
     """Regressions of the verification checks against the baseline of the profile: a check that
     passed there and fails now, and a check that failed there and is now worse by more than
     :func:`verification_tolerance` (every value is an error, larger is worse)."""
+    from workbench.verification import row_verdict
+
     out = []
     for b, cur in _against_baseline(rows, profile, baseline_dir):
         value = "not measured" if cur.get("value") is None else f"{cur['value']:.4g}"
-        if b.get("passed") and cur.get("passed") is False:
+        was, now = row_verdict(b), row_verdict(cur)
+        if was == "pass" and now == "fail":
             out.append(f"verification {b['check']} / {b['solver']}: passed at the baseline "
-                       f"({b.get('value')}), fails now ({value}, bound {cur.get('bound')})")
-        elif (b.get("passed") is False and cur.get("passed") is False and _number(b.get("value"))
+                       f"({b.get('value')}), fails now ({value}, bound {cur.get('bound')}"
+                       + (f"; {cur['n_inside']} of {cur['n_members']} members inside" if cur.get("n_members") else "")
+                       + ")")
+        elif (was in ("fail", "scatter") and now in ("fail", "scatter") and _number(b.get("value"))
               and _number(b.get("bound")) and (cur.get("value") is None or cur["value"] > b["value"] +
                                                verification_tolerance(b["value"], b["bound"]))):
             tol = verification_tolerance(b["value"], b["bound"])
@@ -228,9 +237,18 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
 
 def verification_drift(rows: list[dict[str, Any]], profile: str, baseline_dir: Path = BASELINE_DIR) -> list[str]:
     """Passing checks whose value moved against the baseline (tracked, not a regression): one line each
-    where the value is worse by more than half its bound's room, so a slow drift shows before it fails."""
+    where the value is worse by more than half its bound's room, so a slow drift shows before it fails,
+    and one where a check that passed now lies within its ensemble's scatter."""
+    from workbench.verification import row_verdict
+
     out = []
     for b, cur in _against_baseline(rows, profile, baseline_dir):
+        if row_verdict(b) == "pass" and row_verdict(cur) == "scatter":
+            lo, hi = cur["value_range"]
+            out.append(f"verification {b['check']} / {b['solver']}: passed at the baseline ({b.get('value')}), now "
+                       f"{cur['n_inside']} of {cur['n_members']} ensemble members inside the bound ({lo:.4g}-{hi:.4g}, "
+                       f"bound {b['bound']:g}): the bound lies within the solver's scatter")
+            continue
         if (not b.get("passed") or not cur.get("passed") or not _number(b.get("value"))
                 or not _number(cur.get("value")) or not _number(b.get("bound"))):
             continue

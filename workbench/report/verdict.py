@@ -32,7 +32,8 @@ THRESHOLD_TEXT = [
     "mean |timing error|: green <= 20 ms, amber <= 50 ms, red beyond",
     "mean |impulse error|: green <= 20 %, amber <= 50 %, red beyond",
     "Sprague-Geers comprehensive error C over the record: green <= 0.3, amber <= 0.6, red beyond",
-    "verification checks: green every applicable check passed, red otherwise",
+    "verification checks: green every applicable check passed, amber the rest within the solver's own ensemble "
+    "scatter, red otherwise",
 ]
 
 
@@ -73,9 +74,11 @@ def solver_figures(cmp, solver: str) -> dict[str, Any]:
             "sg_c": _mean(s.get("sg_c") for s in summaries)}
 
 
-def _verification(rows: list[dict[str, Any]], solver: str) -> tuple[int, int]:
+def _verification(rows: list[dict[str, Any]], solver: str) -> tuple[int, int, int]:
+    """(passed, applicable, within the ensemble's scatter) of one solver's verification checks."""
     mine = [r for r in rows if r["solver"] == solver and r["passed"] is not None]
-    return sum(1 for r in mine if r["passed"]), len(mine)
+    return (sum(1 for r in mine if r["passed"]), len(mine),
+            sum(1 for r in mine if r.get("verdict") == "scatter"))
 
 
 def _sentence(solver: str, f: dict[str, Any], reference: str, checks: tuple[int, int],
@@ -93,9 +96,10 @@ def _sentence(solver: str, f: dict[str, Any], reference: str, checks: tuple[int,
         parts.append(f"impulse off by {f['impulse_pct']:.0f} % (ratio {f['impulse_ratio']:.2f})")
     if f["sg_c"] is not None:
         parts.append(f"Sprague-Geers C {f['sg_c']:.2f}")
-    passed, applicable = checks
+    passed, applicable, scatter = checks
     if applicable:
-        parts.append(f"{passed} of {applicable} verification checks passed")
+        parts.append(f"{passed} of {applicable} verification checks passed"
+                     + (f" ({scatter} more within the solver's own scatter)" if scatter else ""))
     mine = [r for r in validation if r["solver"] == solver]
     if mine:
         outside = [r for r in mine if r["verdict"] == "outside"]
@@ -180,14 +184,16 @@ def case_verdict(cmp, verification: list[dict[str, Any]]) -> dict[str, Any]:
         f = solver_figures(cmp, s)
         figs[s] = f
         checks = _verification(verification, s)
-        ver_grade = "na" if not checks[1] else "pass" if checks[0] == checks[1] else "fail"
+        ver_grade = ("na" if not checks[1] else "pass" if checks[0] == checks[1]
+                     else "warn" if checks[0] + checks[2] == checks[1] else "fail")
         rows.append({"solver": s, "cells": [
             {"text": f"{f['n_matched']}/{f['n_impacts']}", "cls": _grade("matched_share", f["matched_share"])},
             {"text": _num(f["peak_ratio"], 3), "cls": _grade("peak_ratio", f["peak_ratio"])},
             {"text": _num(f["timing_ms"], 3), "cls": _grade("timing_ms", f["timing_ms"])},
             {"text": _num(f["impulse_pct"], 3), "cls": _grade("impulse_pct", f["impulse_pct"])},
             {"text": _num(f["sg_c"], 2), "cls": _grade("sg_c", f["sg_c"])},
-            {"text": f"{checks[0]}/{checks[1]}" if checks[1] else "-", "cls": ver_grade},
+            {"text": (f"{checks[0]}/{checks[1]}" + (f" (+{checks[2]} in scatter)" if checks[2] else "")) if checks[1]
+             else "-", "cls": ver_grade},
         ]})
         sentences.append(_sentence(s, f, short_ref, checks, cmp.validation))
     closest = _closest(figs)

@@ -92,6 +92,10 @@ class Solver:
     #: what an ensemble member's perturbation is, in words (None: this solver runs no members);
     #: :meth:`perturbation` states it with the numbers of a run
     ensemble_perturbation: str | None = None
+    #: whether a difference in the last bit of the initial state (another machine, another compiler)
+    #: grows into a different result: a particle method whose initial lattice rearranges. One run of a
+    #: chaotic solver cannot decide a verification check near its bound (:mod:`workbench.verification`)
+    chaotic: bool = False
 
     def perturbation(self, case: Case, settings: dict[str, Any]) -> str:
         """The perturbation of this run in words with its numbers (meta.json ``ensemble``)."""

@@ -130,6 +130,11 @@ class MPSSolver(Solver):
     ensemble_perturbation = (f"every fluid particle of the initial lattice moved by a uniform random vector of at "
                              f"most {POSITION_FRACTION:.1%} of the particle spacing in x and in y (from the seed)")
 
+    #: measured: the same code gave the enhanced scheme's free-sloshing period error 1.9 % on one machine
+    #: and 4.2 % on another (and the mps-traditional hydrostatic error 16.2 and 7.4 %), while the level
+    #: set's and interFoam's verification values agreed to every digit (docs/mps.md)
+    chaotic = True
+
     def perturbation(self, case: Case, settings: dict) -> str:
         return f"{self.ensemble_perturbation}, i.e. at most {POSITION_FRACTION * settings['resolution'] * 1e3:.3g} mm"
     #: Eq. (4) as printed (gradient_reference = self). Its repulsion is proportional to the pressure
