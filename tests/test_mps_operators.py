@@ -419,8 +419,9 @@ def test_shifting_vanishes_on_a_lattice_moves_surface_particles_only_along_the_s
     surface = np.any((np.abs(pos - lo) < 1e-12) | (np.abs(pos - hi) < 1e-12), axis=1)
     v = lists_for(pos, n, lat.re_density, lat.re_laplacian)
     shift = np.zeros((n, 2))
+    full = np.zeros(n, np.int8)  # every neighbour's whole term
     operators.shifting_displacement(pos, vel, kind, surface, v.short_start, v.short_nbr, n, lat.re_density,
-                                    NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, shift)
+                                    NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, full, shift)
     np.testing.assert_allclose(shift[interior(pos, L0, 3)], 0.0, atol=1e-15)
     top_middle = np.flatnonzero((np.abs(pos[:, 1] - hi[1]) < 1e-12) & (pos[:, 0] > lo[0] + 3.5 * L0)
                                 & (pos[:, 0] < hi[0] - 3.5 * L0))
@@ -431,12 +432,44 @@ def test_shifting_vanishes_on_a_lattice_moves_surface_particles_only_along_the_s
     crowded[centre, 0] += 0.3 * L0
     v = lists_for(crowded, n, lat.re_density, lat.re_laplacian)
     operators.shifting_displacement(crowded, vel, kind, surface, v.short_start, v.short_nbr, n, lat.re_density,
-                                    NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, shift)
+                                    NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, full, shift)
     assert shift[centre, 0] < 0.0
     # at rest nothing moves
     operators.shifting_displacement(crowded, np.zeros_like(vel), kind, surface, v.short_start, v.short_nbr, n,
-                                    lat.re_density, NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, shift)
+                                    lat.re_density, NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, full, shift)
     assert not shift.any()
+
+
+def test_shifting_along_a_wall_keeps_only_the_wall_normal_part_of_the_wall_terms():
+    """A fluid row half a spacing off the wall lattice (its particles between two wall particles, one
+    spacing above the wall row): with every wall term in full, <grad C> has a tangential part that
+    pulls each particle towards the lattice valley, the pull that holds back the mass of the rows
+    sliding along a wall (docs/mps.md); with the wall-normal part only (``smooth_wall_axes``) the
+    shift is normal to the wall, and its normal part is the same as before."""
+    lat = lattice_constants(L0, 2.1, 4.0, NONSINGULAR)
+    wall_x = np.arange(14, 27) * L0  # x > 0: away from the tank's side walls, which smooth_wall_axes knows
+    walls = np.column_stack([np.tile(wall_x, 3), np.repeat([0.0, -L0, -2 * L0], len(wall_x))])
+    fluid = np.column_stack([np.arange(17, 24) * L0 + 0.3 * L0, np.full(7, L0)])
+    pos = np.vstack([fluid, walls])
+    n = len(fluid)
+    kind = np.concatenate([np.full(n, FLUID, np.int8), np.full(len(walls), WALL, np.int8)])
+    surface = np.zeros(n, bool)
+    vel = np.tile([0.2, 0.0], (len(pos), 1))
+    v = lists_for(pos, n, lat.re_density, lat.re_laplacian)
+    axis = operators.smooth_wall_axes(pos, kind, 1.0, 1.0, 1e-6 * L0)  # a bottom far from the side walls
+    assert np.all(axis[:n] == 0) and np.all(axis[n:] == 2)
+    whole, normal = np.zeros((n, 2)), np.zeros((n, 2))
+    for wall_axis, out in ((np.zeros(len(pos), np.int8), whole), (axis, normal)):
+        operators.shifting_displacement(pos, vel, kind, surface, v.short_start, v.short_nbr, n, lat.re_density,
+                                        NONSINGULAR, lat.n0, 2.0, L0, 1e-3, 0.0, 0.2, wall_axis, out)
+    middle = 3  # far from the ends of the row
+    # the particle sits 0.3 l0 right of a wall particle: the full terms push it on into the valley
+    # between two wall particles (0.5 l0), away from the wall particle that crowds it
+    assert whole[middle, 0] > 1e-3 * L0
+    # with the wall-normal part only, the wall exerts no tangential shift: what is left is the
+    # fluid row's own (zero: a uniform row)
+    assert abs(normal[middle, 0]) < 1e-12 * L0
+    assert normal[middle, 1] == pytest.approx(whole[middle, 1], rel=1e-12)
 
 
 def test_neighbourhood_sums_match_the_separate_operators():

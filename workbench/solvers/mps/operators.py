@@ -811,10 +811,20 @@ def ppe_source_hs_ecs(rate_star, n_k, n_previous, dt_previous, n0, rho, dt, surf
 
 @njit(cache=True, parallel=True)
 def shifting_displacement(pos, vel, kind, surface, start, nbr, n_fluid, re, kernel, n0, coefficient, l0, dt,
-                          speed_floor, max_diffusion, out):  # Lind et al. (2012) / Khayyer, Gotoh & Shimizu (2017) OPS
+                          speed_floor, max_diffusion, wall_axis, out):  # Lind et al. (2012) / Khayyer, Gotoh & Shimizu (2017) OPS
     """Particle shifting dr_i = -A l0 |u_i| dt P_i <grad C>_i, with the concentration gradient
     <grad C>_i = (D / n0) sum_j 2 r_ij W / |r_ij|^2 over every neighbour (fluid, wall, dummy):
     zero on a full square lattice, pointing to where the neighbours crowd otherwise.
+
+    ``wall_axis`` (per particle, :func:`smooth_wall_axes`; all zeros = every term in full) keeps only
+    the wall-normal component of a side-wall (1: x) or bottom/ceiling (2: y) neighbour's term. Why:
+    the tangential components of the fixed wall lattice's terms do not cancel for a fluid particle
+    that is not above a wall particle, and pull the rows next to a wall back into the lattice's
+    valleys. The shift moves positions without their velocities, so that pull holds back the mass
+    but not the momentum of the rows sliding along the wall: in the free sloshing of the verification
+    (10 mm) the centre of mass moved at 0.916 of the fluid's mean velocity, and the mode-1 period came
+    out 3.5 % long (mean of four ensemble members); with the wall-normal part only, 0.994 and -0.2 %
+    (docs/mps.md, "mps-enhanced": "Shifting along the walls").
 
     P_i = I inside the fluid, and I - n_i (x) n_i (the free-surface normal component removed,
     n_i = F_i / |F_i| of Eq. (13)) for a surface particle and for a particle with a surface particle
@@ -836,8 +846,11 @@ def shifting_displacement(pos, vel, kind, surface, start, nbr, n_fluid, re, kern
             if r2 < re * re and r2 > 0.0:
                 r = np.sqrt(r2)
                 w = weight(r, re, kernel)
-                gx += 2.0 * dx * w / r2
-                gy += 2.0 * dy * w / r2
+                axis = wall_axis[j]  # 0 for fluid particles and wall corners
+                if axis != 2:
+                    gx += 2.0 * dx * w / r2
+                if axis != 1:
+                    gy += 2.0 * dy * w / r2
                 fx -= dx * w / r
                 fy -= dy * w / r
                 if j < surface.shape[0] and kind[j] == FLUID and surface[j]:

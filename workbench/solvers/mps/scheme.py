@@ -64,6 +64,9 @@ class Parameters:
     shifting_coefficient: float = 0.0  # A of the shifting stabiliser
     shifting_speed_floor: float = 0.0  # the shifting's speed is at least this (m/s)
     shifting_max_diffusion: float = 0.2  # its diffusion number A U dt / l0 is at most this
+    #: per particle, the wall terms of the shifting's <grad C> the shift keeps (operators.smooth_wall_axes;
+    #: all zeros = every term in full)
+    shifting_wall_axis: np.ndarray | None = None
     walls_above_water_dry: bool = False  # a wall particle touching only surface particles has p = 0
 
 
@@ -225,7 +228,9 @@ def shifting(fields: Fields, surface: np.ndarray, dt: float,
     operators.shifting_displacement(fields.pos, fields.vel, fields.kind, surface, fields.start, fields.nbr,
                                     fields.n_fluid, lattice.re_density, params.kernel, lattice.n0,
                                     params.shifting_coefficient, lattice.l0, dt, params.shifting_speed_floor,
-                                    params.shifting_max_diffusion, out)
+                                    params.shifting_max_diffusion,
+                                    (params.shifting_wall_axis if params.shifting_wall_axis is not None
+                                     else np.zeros(len(fields.kind), np.int8)), out)
     return out
 
 

@@ -110,7 +110,11 @@ class Simulation:
             shifting_speed_floor=float(settings.get("shifting_speed_floor", 0.0))
             * math.sqrt(case.gravity * l0),
             shifting_max_diffusion=float(settings.get("shifting_max_diffusion", 0.2)),
-            walls_above_water_dry=bool(settings.get("walls_above_water_dry", False)))
+            walls_above_water_dry=bool(settings.get("walls_above_water_dry", False)),
+            shifting_wall_axis=(operators.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height,
+                                                           1e-6 * l0)
+                                if settings.get("shifting_walls", "full") == "normal"
+                                else np.zeros(len(self.kind), np.int8)))
         margin = (settings["wall_layers"] + settings["dummy_layers"] + 1) * l0
         length, height = case.tank.length, case.tank.height
         #: the Laplacian's radius is the number density's (the enhanced scheme): the two lists are one

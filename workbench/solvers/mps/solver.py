@@ -104,6 +104,9 @@ ENHANCED_SETTINGS = (
            "alone)", minimum=0.0),
     number("shifting_max_diffusion", 0.2, "the shifting's diffusion number A max(|u|, U) dt / l0 is capped at this "
            "(explicit stability of the position diffusion)", minimum=0.0, maximum=0.5),
+    choice("shifting_walls", "normal", ("normal", "full"),
+           "the wall and dummy neighbours in the shifting's <grad C>: normal = their wall-normal component only "
+           "(a flat wall for the shift), full = their whole term (the first versions)"),
     flag("error_compensation", True, "add Khayyer & Gotoh's (2011) error-compensating terms ECS to the HS source"),
     flag("ppe_air_neighbours", True, "the part of a full tank's Laplacian stencil that no particle occupies (air) "
          "enters the PPE as neighbours at p = 0 (false: left out, Eq. (8) as printed)"),
@@ -250,8 +253,10 @@ class MPSEnhancedSolver(MPSSolver):
     #: 2: the higher-order Laplacian (HL) of Khayyer & Gotoh (2010) at a compact radius in the PPE and
     #: the viscous term, instead of Eq. (8) at 4 l0; 3: the pressure solve to a relative residual of
     #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part"); 4: the Courant number 0.3
-    #: instead of 0.2 (docs/mps.md, "Speed, issue 25, third part")
-    version = "4"
+    #: instead of 0.2 (docs/mps.md, "Speed, issue 25, third part"); 5: the shifting sees the walls'
+    #: normal component only (docs/mps.md, "Shifting along the walls") and the pressure solve goes to
+    #: 1e-6 (docs/mps.md, "Speed, issue 25, fifth part")
+    version = "5"
     plan_order = 35
     report_order = 25
     reference_rank = 15
@@ -270,10 +275,10 @@ class MPSEnhancedSolver(MPSSolver):
         # Khayyer & Gotoh's (2010) HL on a compact support, its radius chosen by measurement among
         # 2.1-2.6 (docs/mps.md, "The Laplacian")
         re_laplacian=2.1,
-        # the pressure solve's relative residual (the paper's schemes: 1e-8): 1e-7 changes the
-        # pressure by ~1e-5 Pa and saves about one CG iteration in eight (docs/mps.md, "Speed, issue
-        # 25, second part")
-        ppe_tolerance=1.0e-7,
+        # the pressure solve's relative residual (the paper's schemes: 1e-8): 1e-6 leaves the pressure
+        # within ~2e-4 Pa of the converged solution (1e-7 of the hydrostatic pressure, 3e-6 of rho g l0)
+        # and saves one CG iteration in seven (docs/mps.md, "Speed, issue 25, fifth part")
+        ppe_tolerance=1.0e-6,
         # dt = 0.3 l0 / max|u| instead of 0.2: 30 % fewer steps in the violent phase (the splashes set
         # max|u|), the same bits while dt_max binds (the first two seconds of case1 at 6 mm), the
         # later impacts within the scheme's scatter (docs/mps.md, "Speed, issue 25, third part")
