@@ -124,7 +124,7 @@ def test_the_report_cell_of_an_ensemble_gives_median_range_and_count():
     cells = {s: c for s, c in zip(ctx["solvers"], ctx["rows"][0]["cells"])}
     assert cells["mps-enhanced"]["cls"] == "warn" and cells["mps-enhanced"]["text"] == "3.76 % (2.34-4.18, 1/4)"
     assert cells["mps"]["cls"] == "fail"
-    assert ctx["scatter"] == 1 and ctx["members"] == 4
+    assert ctx["scatter"] == 1 and ctx["members"] == VERIFICATION_MEMBERS and ctx["undecided_factor"] == UNDECIDED_FACTOR
 
 
 def test_validate_runs_the_members_of_an_undecided_check_and_reports_them(tmp_path, monkeypatch, short_case, capsys):

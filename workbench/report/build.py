@@ -31,7 +31,7 @@ from workbench.model.motion import TankMotion  # noqa: E402
 from workbench.files import atomic_write_json, atomic_write_text  # noqa: E402
 from workbench.rundir.directory import format_counts, format_resolution, git_commit  # noqa: E402
 from workbench.solvers.registry import report_rank  # noqa: E402
-from workbench.verification import row_verdict  # noqa: E402
+from workbench.verification import UNDECIDED_FACTOR, VERIFICATION_MEMBERS, row_verdict  # noqa: E402
 from . import figures  # noqa: E402
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -425,7 +425,7 @@ def _verification_context(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {"solvers": solvers, "rows": table, "notes": notes,
             "passed": sum(1 for r in rows if r["passed"]), "applicable": sum(1 for r in rows if r["passed"] is not None),
             "scatter": sum(1 for r in rows if row_verdict(r) == "scatter"),
-            "members": max([r.get("n_members") or 1 for r in rows] or [1])}
+            "members": VERIFICATION_MEMBERS, "undecided_factor": UNDECIDED_FACTOR}
 
 
 def _now() -> str:
