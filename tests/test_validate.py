@@ -209,6 +209,7 @@ def test_validate_prints_its_plan_and_ends_with_a_report(tmp_path, short_case):
     assert r.returncode == 0, r.stderr
     assert "plan for profile 'default': 4 runs (3 verification, 1 validation)" in r.stderr
     assert "no recorded cost" in r.stderr and not (tmp_path / "rep").exists()
+    assert "more ensemble members" not in r.stderr  # the linear solver is not chaotic: one run decides
     r = _wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
             tmp_path / "rep", cwd=tmp_path)
     assert r.returncode == 0, r.stderr

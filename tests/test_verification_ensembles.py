@@ -140,6 +140,7 @@ def test_validate_runs_the_members_of_an_undecided_check_and_reports_them(tmp_pa
     assert code == 0
     err = capsys.readouterr().err
     assert "undecided by one run" in err and "dam_break / levelset" in err
+    assert "gets 3 more ensemble members after the plan" in err  # the plan says so before it runs
     rows = {r["check"]: r for r in json.loads((tmp_path / "rep" / "verification.json").read_text())["rows"]}
     dam = rows["dam_break"]
     assert dam["n_members"] == VERIFICATION_MEMBERS and [m["member"] for m in dam["members"]] == [0, 1, 2, 3]

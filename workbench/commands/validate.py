@@ -176,7 +176,9 @@ def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], p
     stream.write(f"validate: expected wall time {format_seconds(sum(known))} on this machine from recorded costs"
                  + (f", plus {unknown} run(s) with no recorded cost (first run of that case and solver)" if unknown else "")
                  + "\n")
-    if n_ver:
+    from workbench.solvers.registry import get_solver
+
+    if any(t.purpose.startswith("verification:") and get_solver(t.solver).chaotic for t in tasks):
         from workbench.verification import UNDECIDED_FACTOR, VERIFICATION_MEMBERS
 
         stream.write(f"validate: a verification check that one run of a chaotic solver leaves undecided (within a "
