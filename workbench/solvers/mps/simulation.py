@@ -96,14 +96,17 @@ class Simulation:
         self.laplacian = scheme.laplacian_code  # Eq. (8) or the HL of Khayyer & Gotoh (2010)
         self.lattice = lattice_constants(l0, settings["re_number_density"], settings["re_laplacian"], kernel,
                                          self.laplacian)
+        # the wall-normal axis of every wall and dummy particle (set-up): the smooth walls of the paper
+        # schemes' gradient and the enhanced scheme's flat wall for the shift use the same one
+        axes = (operators.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height, 1e-6 * l0)
+                if settings["smooth_walls"] or settings.get("shifting_walls", "full") == "normal" else None)
         self.params = Parameters(
             lattice=self.lattice, kernel=kernel, rho=self.rho, gamma=settings["gamma"], beta=settings["beta"],
             alpha=settings["alpha"], surface_low=settings["surface_n_low"], surface_high=settings["surface_n_high"],
             gradient_min_reference=settings["gradient_reference"] == "min",
             density_relaxation=settings["density_source_relaxation"],
             dummy_in_gradient=settings["dummy_pressure"] == "extrapolated",
-            wall_axis=(operators.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height, 1e-6 * l0)
-                       if settings["smooth_walls"] else None),
+            wall_axis=axes if settings["smooth_walls"] else None,
             error_compensation=bool(settings.get("error_compensation", True)),
             correction_min_eigenvalue=float(settings.get("correction_min_eigenvalue", 0.2)),
             shifting_coefficient=float(settings.get("shifting_coefficient", 0.0)),
@@ -111,9 +114,7 @@ class Simulation:
             * math.sqrt(case.gravity * l0),
             shifting_max_diffusion=float(settings.get("shifting_max_diffusion", 0.2)),
             walls_above_water_dry=bool(settings.get("walls_above_water_dry", False)),
-            shifting_wall_axis=(operators.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height,
-                                                           1e-6 * l0)
-                                if settings.get("shifting_walls", "full") == "normal"
+            shifting_wall_axis=(axes if settings.get("shifting_walls", "full") == "normal"
                                 else np.zeros(len(self.kind), np.int8)))
         margin = (settings["wall_layers"] + settings["dummy_layers"] + 1) * l0
         length, height = case.tank.length, case.tank.height
