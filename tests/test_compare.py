@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import workbench.execution.runner as runner
 from workbench.model.case import load_case
 from workbench.compare.case_compare import compare_case
-from workbench.signals.measures import best_lag, error_norms, high_frequency_share, window_extremes
+from workbench.signals.measures import best_lag, error_norms, high_frequency_share, oscillation_period, window_extremes
 from workbench.report.history import check_baseline, load_history, write_baseline
 from workbench.report import build_report
 
@@ -39,6 +41,22 @@ def test_high_frequency_share_of_a_known_mix():
     p = np.sin(2 * np.pi * 10 * t) + 0.5 * np.sin(2 * np.pi * 100 * t)
     assert high_frequency_share(t, p, 50.0) == pytest.approx(0.25 / 1.25, rel=1e-6)
     assert high_frequency_share(t, np.sin(2 * np.pi * 5 * t), 50.0) < 1e-6
+
+
+def test_oscillation_period_is_that_of_the_component_that_carries_the_record():
+    """A real record (tests/data/deep_tank_centre_of_mass.csv, a clean free oscillation whose zero
+    crossings come every 0.46 s) on which the two-component fit hands mode 1 to its second component
+    and leaves its first a tiny growing remainder near the spectrum's peak. The period returned is
+    the carrying component's (0.919 s), not the remainder's (0.996 s, what was returned before: a
+    +5.8 % period error in a check where the other members gave -1.9 to -2.4 %)."""
+    record = pd.read_csv(Path(__file__).parent / "data" / "deep_tank_centre_of_mass.csv", comment="#")
+    t, x = record.t.to_numpy(), record.x_m.to_numpy()
+    linear = 0.9431566  # the tank's mode-1 period, linear theory
+    fit = oscillation_period(t, x, band=(0.3 / linear, 3.0 / linear))
+    centred = x - x.mean()
+    crossings = t[np.flatnonzero(np.diff(np.sign(centred)))]
+    assert fit["period"] == pytest.approx(2.0 * np.diff(crossings).mean(), rel=0.01)
+    assert fit["amplitude"] > 0.3 * (x.max() - x.min()) / 2.0  # the carrying component, not a remainder
 
 
 def test_error_norms_known_answer():

@@ -207,21 +207,25 @@ def test_validate_prints_its_plan_and_ends_with_a_report(tmp_path, short_case):
     r = _wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
             tmp_path / "rep", "--dry-run", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert "plan for profile 'default': 4 runs (3 verification, 1 validation)" in r.stderr
+    assert f"plan for profile 'default': {len(CHECKS) + 1} runs ({len(CHECKS)} verification, 1 validation)" in r.stderr
     assert "no recorded cost" in r.stderr and not (tmp_path / "rep").exists()
     assert "more ensemble members" not in r.stderr  # the linear solver is not chaotic: one run decides
     r = _wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
             tmp_path / "rep", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert "[4/4]" in r.stderr and "ETA" in r.stderr
+    n_runs = len(CHECKS) + 1
+    assert f"[{n_runs}/{n_runs}]" in r.stderr and "ETA" in r.stderr
     ver = json.loads((tmp_path / "rep" / "verification.json").read_text())
-    assert {(row["check"], row["passed"]) for row in ver["rows"]} == {("hydrostatic", True), ("free_sloshing", True),
-                                                                      ("dam_break", None)}
+    # the linear solver passes every check but the dam break, which it cannot run (a water column)
+    applicable = [name for name in CHECKS if name != "dam_break"]
+    assert {row["check"]: row["passed"] for row in ver["rows"]} == {**{name: True for name in applicable},
+                                                                   "dam_break": None}
     html = (tmp_path / "rep" / "index.html").read_text()
-    assert "Verification: known answers" in html and "2 of 2 applicable checks pass" in html
+    assert "Verification: known answers" in html
+    assert f"{len(applicable)} of {len(applicable)} applicable checks pass" in html
     # the costs were recorded: a second plan knows them (and reuses the complete runs)
     costs = load_costs(tmp_path / "reports" / "history" / "run_costs.csv")
-    assert set(costs["case"]) == {"short", "verify_at_rest", "verify_free_sloshing"}
+    assert set(costs["case"]) == {"short"} | {CHECKS[name].case().name for name in applicable}
     r = _wb("validate", "--cases", case, "--solvers", "linear", "--runs", tmp_path / "runs", "--report",
             tmp_path / "rep", "--dry-run", cwd=tmp_path)
     assert "complete run exists: reused" in r.stderr

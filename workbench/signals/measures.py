@@ -157,9 +157,17 @@ def oscillation_period(t: np.ndarray, signal: np.ndarray, band: tuple[float, flo
                     p2, _ = curve_fit(two, t, x, p0=[popt[0], popt[1], popt[2], popt[4], 0.3 * x.std(),
                                                      0.3 * x.std(), 1.0 / f1, 0.0, popt[3]], maxfev=40000)
                 explained2 = 1.0 - float((x - two(t, *p2)).var() / x.var())
-                if explained2 > explained and abs(p2[2] * f0 - 1.0) < 0.3:
-                    out = {"period": abs(float(p2[2])), "decay": float(p2[3]),
-                           "amplitude": float(np.hypot(p2[0], p2[1])), "explained": explained2, "components": 2}
+                # the dominant component is the one that carries more of the record, whichever of the
+                # two the fit converged to: started from the one-mode fit and the second peak, the
+                # fit can hand the dominant oscillation to the second component and leave the first a
+                # small growing remainder near f0 (a centre-of-mass record of a deep tank: 0.998 s
+                # returned where both components' sum crosses zero every 0.46 s)
+                first = mode(t, p2[0], p2[1], p2[2], p2[3]).std()
+                second = mode(t, p2[4], p2[5], p2[6], p2[7]).std()
+                a, b, period, decay = p2[0:4] if first >= second else p2[4:8]
+                if explained2 > explained and abs(period * f0 - 1.0) < 0.3:
+                    out = {"period": abs(float(period)), "decay": float(decay),
+                           "amplitude": float(np.hypot(a, b)), "explained": explained2, "components": 2}
             except (RuntimeError, ValueError):
                 pass
     return out

@@ -145,6 +145,21 @@ def free_sloshing_period(case: Case, run: RunRecord) -> Measurement:
     return Measurement(abs(details["period_error_pct"]), details)
 
 
+# The same measurement on a deep layer. Why a second tank: a solver's error at the bottom (a layer
+# that lags, an effective depth short by part of a spacing) lengthens a shallow wave's period and
+# hardly moves a deep one's, an error at the free surface (a spurious stiffness) does the opposite;
+# on one tank the two can cancel. mps-enhanced at 10 mm: +1.0 % (mean of four members) on the
+# shallow tank, -2.5 % on a 0.6 m tank with 0.25 m of water (docs/mps.md, "Tanks of one's own").
+verification_check(
+    name="free_sloshing_deep", title="small-amplitude free sloshing, deep layer (h/L = 0.42): mode-1 period",
+    case_file="free_sloshing_deep.toml", spacing=0.01,
+    quantity="|T / T_linear - 1| as in free_sloshing, on a 0.6 m tank with 0.25 m of water (kh = 1.31)",
+    unit="%", bound=3.0,
+    reason="the wave is a small fraction of its length (k a ~ 0.03), so linear theory holds to well under "
+           "1 %; 3 % leaves the discretisation error of 25 cells or particles over the depth and 60 along it")(
+    free_sloshing_period)
+
+
 @verification_check(
     name="dam_break", title="dam break: surge front against Martin & Moyce (1952)", case_file="dam_break.toml",
     spacing=0.146 / 30,
