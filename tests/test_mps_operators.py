@@ -649,3 +649,29 @@ def test_the_laplacian_settings_are_checked_and_the_paper_schemes_keep_eq8_at_4_
     for bad in ({"laplacian": "hl2"}, {"re_laplacian": 4.0}, {"re_laplacian": 2.236068}):
         with pytest.raises(InputError):
             enhanced.resolve_settings(case, bad, "default")
+
+
+@pytest.mark.parametrize("method", ["rs", "sa"])
+def test_pressure_solve_converges_with_either_multigrid_and_leaves_the_matrix_as_given(method):
+    """The PPE's CG + V-cycle (ppe.PressureSolver) on a known SPD M-matrix, the 5-point Laplacian of
+    a 40 x 40 grid with Dirichlet walls, each row's diagonal first as the sweeps need: the solution of
+    A p = b to the tolerance, in few iterations, with either multigrid set-up, and the matrix's
+    arrays untouched (smoothed aggregation used to sort them in place: the diagonals moved and every
+    V-cycle gave NaN)."""
+    import scipy.sparse as sp
+
+    from workbench.solvers.mps import ppe
+
+    m = 40
+    one_d = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
+    laplacian = sp.kronsum(one_d, one_d).tocsr()
+    matrix = ppe._csr_arrays(laplacian, diagonal_first=True)
+    given = [a.copy() for a in matrix]
+    exact = np.sin(np.linspace(0.0, 3.0, m * m)) + 1.0
+    b = laplacian @ exact
+    solver = ppe.PressureSolver(tol=1e-10, method=method)
+    p, ok = solver.solve(matrix, b, np.zeros_like(b))
+    assert ok and solver.stats.last_iterations <= 30, solver.stats.last_iterations
+    np.testing.assert_allclose(p, exact, rtol=0, atol=1e-7 * np.abs(exact).max())
+    for before, after in zip(given, matrix):
+        np.testing.assert_array_equal(before, after)

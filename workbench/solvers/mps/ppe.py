@@ -98,7 +98,10 @@ class Hierarchy:
     def __init__(self, matrix: tuple, method: str = "rs", max_coarse: int = 60):
         indptr, indices, data = matrix
         n = len(indptr) - 1
-        csr = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        # copies: the set-up must not touch the solver's matrix, whose rows keep their diagonal first
+        # for the sweeps; pyamg's smoothed aggregation sorts the column indices of the matrix it is
+        # given in place, and with the arrays shared that moved the diagonals and every V-cycle gave NaN
+        csr = sp.csr_matrix((data.copy(), indices.copy(), indptr.copy()), shape=(n, n))
         if method == "sa":
             setup = pyamg.smoothed_aggregation_solver(csr, symmetry="symmetric", max_coarse=max_coarse)
         else:
