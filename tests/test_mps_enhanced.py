@@ -37,12 +37,13 @@ def _case1_dict(**changes) -> dict:
     return raw
 
 
-def _rest_run(runs_root, end_time: float):
+def _rest_run(runs_root, end_time: float, spacing: float = 0.006):
     raw = _case1_dict(motion={"type": "none"})
     raw["probes"] = [{"name": name, "x": x, "y": y} for name, y in REST_PROBES.items() for x in (0.0,)] + [
         {"name": name + "_right", "x": 1.2, "y": y} for name, y in REST_PROBES.items()]
     raw["run"]["end_time"] = end_time
-    rec = run_case(case_from_dict(raw), SOLVER, {"resolution": 0.006}, runs_root=runs_root, show_progress=False).record
+    rec = run_case(case_from_dict(raw), SOLVER, {"resolution": spacing}, runs_root=runs_root,
+                   show_progress=False).record
     assert rec.complete
     return rec
 
@@ -100,6 +101,21 @@ def test_enhanced_hydrostatic_tank_at_rest_three_seconds(runs_root):
     group passes), the speed bound does not (16 mm/s at 3 s, measured); if it starts to hold, this
     test fails and the docs and the xfail must be updated."""
     _check_rest(_rest_run(runs_root, 3.0), 0.01, 0.5)
+
+
+@pytest.mark.validate
+def test_enhanced_noise_at_rest_falls_with_the_spacing(runs_root):
+    """The fluid's spurious speed at rest is a discretisation error that converges: case1's layer at
+    rest for 1 s, the largest 90th-percentile speed of the ten tenths at 8 and 4 mm (15 and 30 rows
+    over the depth; measured 0.0126 and 0.0072 sqrt(g h), order 0.8; about 0.23 sqrt(g h) / N
+    across three tanks, docs/mps.md "Tanks of one's own"). Asserted: order above 0.5, and at 4 mm the
+    issue's 0.01 sqrt(g h) holds over the whole first second."""
+    scale = math.sqrt(9.81 * DEPTH)
+    coarse, fine = (max(_rest_run(runs_root, 1.0, spacing).meta["details"]["p90_fluid_speed_by_tenth_m_s"]) / scale
+                    for spacing in (0.008, 0.004))
+    order = math.log(coarse / fine) / math.log(2.0)
+    assert order > 0.5, (coarse, fine, order)
+    assert fine < 0.01, fine
 
 
 def _free_sloshing_period(runs_root, tmp_path, spacing: float) -> dict:

@@ -111,6 +111,13 @@ def test_the_gate_reads_the_verdict_scatter_is_drift_and_all_members_out_is_a_re
     assert saved["verdict"] == "scatter" and saved["value_range"] == [2.34, 4.18] and saved["n_members"] == 4
     assert check_verification_baseline([dict(out, value=7.0)], "default", tmp_path) == []  # <= 3.76 + 3.76
     assert len(check_verification_baseline([dict(out, value=7.6)], "default", tmp_path)) == 1
+    # an ensemble baseline whose members spread wider than the tolerance: a median inside that spread is
+    # not a regression, one above every member and the tolerance is
+    wide = dict(scatter, check="dam_break", value=4.39, value_range=[0.07, 15.05])
+    write_verification_baseline([wide], "wide", tmp_path)
+    assert check_verification_baseline([dict(wide, value=12.0)], "wide", tmp_path) == []
+    found = check_verification_baseline([dict(wide, value=16.0, verdict="fail")], "wide", tmp_path)
+    assert len(found) == 1 and "above every member of the baseline's ensemble, up to 15.05" in found[0]
 
 
 def test_the_report_cell_of_an_ensemble_gives_median_range_and_count():

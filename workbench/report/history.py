@@ -226,13 +226,30 @@ def check_verification_baseline(rows: list[dict[str, Any]], profile: str,
                        + (f"; {cur['n_inside']} of {cur['n_members']} members inside" if cur.get("n_members") else "")
                        + ")")
         elif (was in ("fail", "scatter") and now in ("fail", "scatter") and _number(b.get("value"))
-              and _number(b.get("bound")) and (cur.get("value") is None or cur["value"] > b["value"] +
-                                               verification_tolerance(b["value"], b["bound"]))):
+              and _number(b.get("bound")) and (cur.get("value") is None or cur["value"] > _worst_allowed(b))):
             tol = verification_tolerance(b["value"], b["bound"])
             out.append(f"verification {b['check']} / {b['solver']}: failed at the baseline ({b['value']:.4g}) and is "
                        f"worse now ({value}) by more than its tolerance ({tol:.4g}: the larger of the bound and the "
-                       "baseline value)")
+                       "baseline value" + (f"; and above every member of the baseline's ensemble, up to "
+                                           f"{b['value_range'][1]:.4g}" if _ensemble_range(b) else "") + ")")
     return out
+
+
+def _ensemble_range(row: dict[str, Any]) -> list[float] | None:
+    r = row.get("value_range")
+    return r if isinstance(r, (list, tuple)) and len(r) == 2 and all(_number(v) for v in r) else None
+
+
+def _worst_allowed(b: dict[str, Any]) -> float:
+    """The largest value a check that failed at the baseline may take now: its tolerance above the
+    baseline value, and where the baseline was an ensemble, at least its worst member. Why: the value
+    of an ensemble row is its members' median, and on a record that is not a clean measurement (the
+    traditional scheme's free sloshing: members 0.07-15 %) the median of four moves across the
+    members' range between machines; a median inside the range the baseline's own members span is
+    the same scheme, not a regression."""
+    limit = b["value"] + verification_tolerance(b["value"], b["bound"])
+    spread = _ensemble_range(b)
+    return max(limit, float(spread[1])) if spread else limit
 
 
 def verification_drift(rows: list[dict[str, Any]], profile: str, baseline_dir: Path = BASELINE_DIR) -> list[str]:
