@@ -148,8 +148,9 @@ def free_sloshing_period(case: Case, run: RunRecord) -> Measurement:
 # The same measurement on a deep layer. Why a second tank: a solver's error at the bottom (a layer
 # that lags, an effective depth short by part of a spacing) lengthens a shallow wave's period and
 # hardly moves a deep one's, an error at the free surface (a spurious stiffness) does the opposite;
-# on one tank the two can cancel. mps-enhanced at 10 mm: +1.0 % (mean of four members) on the
-# shallow tank, -2.5 % on a 0.6 m tank with 0.25 m of water (docs/mps.md, "Tanks of one's own").
+# on one tank the two can cancel. mps-enhanced at 10 mm, means of four members: +1.1 % on the
+# shallow check's tank, -2.2 % on this one, +2.9 % on a shallower one of h/L = 0.05 (docs/mps.md,
+# "Tanks of one's own").
 verification_check(
     name="free_sloshing_deep", title="small-amplitude free sloshing, deep layer (h/L = 0.42): mode-1 period",
     case_file="free_sloshing_deep.toml", spacing=0.01,
