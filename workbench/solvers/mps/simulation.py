@@ -98,8 +98,9 @@ class Simulation:
                                          self.laplacian)
         # the wall-normal axis of every wall and dummy particle (set-up): the smooth walls of the paper
         # schemes' gradient and the enhanced scheme's flat wall for the shift use the same one
+        flat_wall_shift = settings.get("shifting_walls", "full") == "normal"
         axes = (operators.smooth_wall_axes(self.pos, self.kind, case.tank.length, case.tank.height, 1e-6 * l0)
-                if settings["smooth_walls"] or settings.get("shifting_walls", "full") == "normal" else None)
+                if settings["smooth_walls"] or flat_wall_shift else None)
         self.params = Parameters(
             lattice=self.lattice, kernel=kernel, rho=self.rho, gamma=settings["gamma"], beta=settings["beta"],
             alpha=settings["alpha"], surface_low=settings["surface_n_low"], surface_high=settings["surface_n_high"],
@@ -114,8 +115,7 @@ class Simulation:
             * math.sqrt(case.gravity * l0),
             shifting_max_diffusion=float(settings.get("shifting_max_diffusion", 0.2)),
             walls_above_water_dry=bool(settings.get("walls_above_water_dry", False)),
-            shifting_wall_axis=(axes if settings.get("shifting_walls", "full") == "normal"
-                                else np.zeros(len(self.kind), np.int8)))
+            shifting_wall_axis=axes if flat_wall_shift else np.zeros(len(self.kind), np.int8))
         margin = (settings["wall_layers"] + settings["dummy_layers"] + 1) * l0
         length, height = case.tank.length, case.tank.height
         #: the Laplacian's radius is the number density's (the enhanced scheme): the two lists are one
