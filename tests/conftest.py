@@ -34,6 +34,11 @@ settings.register_profile("default", max_examples=400, **_FUZZ_COMMON)
 settings.register_profile("thorough", max_examples=8000, **_FUZZ_COMMON)
 settings.load_profile("default")
 
+# `workbench validate` and `workbench ensemble` take their --jobs default from $WORKBENCH_JOBS: the
+# tests' plans run in the command's own process (the default) whatever the developer's shell says,
+# unless a test asks for workers (--jobs N / auto)
+os.environ["WORKBENCH_JOBS"] = "1"
+
 
 def pytest_collection_modifyitems(config, items):
     markexpr = config.getoption("-m") or ""

@@ -283,3 +283,64 @@ def test_the_expected_wall_time_on_workers_takes_the_longest_run_first():
     # 5 | 4, then each 3 to the worker free first: 5+3 | 4+3+3
     assert expected_makespan(costs, 2) == 10.0
     assert expected_makespan(costs, 10) == 5.0 and expected_makespan([None], 2) == 0.0
+
+
+def test_jobs_auto_is_one_worker_per_idle_core_and_no_cluster_for_one_run(monkeypatch):
+    import workbench.solvers.threads as threads
+    from workbench.errors import InputError
+    from workbench.execution.cluster import AUTO, local_workers, parse_jobs
+
+    assert parse_jobs("auto") == AUTO and parse_jobs(" Auto ") == AUTO and parse_jobs("3") == 3 and parse_jobs(2) == 2
+    for bad in ("0", "-1", "two", "1.5", 0, True, 2.5):
+        with pytest.raises(InputError) as err:
+            parse_jobs(bad)
+        assert "--jobs" in str(err.value) and "auto or an integer >= 1" in str(err.value)
+    idle = {"n": 2}
+    monkeypatch.setattr(threads, "idle_cores", lambda cores, interval=0.25: min(cores, idle["n"]))
+    monkeypatch.setattr("workbench.execution.cluster.available_cores", lambda: 2)
+    assert local_workers("auto", 40) == 2  # a quiet 2-core machine: two workers
+    assert local_workers("auto", 1) == 1  # one run to make: in this process, no cluster
+    assert local_workers(3, 1) == 3  # a number is taken as given
+    idle["n"] = 1
+    assert local_workers("auto", 40) == 1  # the other core is busy: one run after another here
+
+
+def test_validate_says_where_its_runs_go_and_a_bad_jobs_is_one_line(tmp_path, short_case, monkeypatch, capsys):
+    import workbench.solvers.threads as threads
+    from workbench.commands.validate import validate
+
+    case = short_case(tmp_path, "where", 0.1)
+    monkeypatch.setattr(threads, "idle_cores", lambda cores, interval=0.25: cores)
+    monkeypatch.setattr("workbench.execution.cluster.available_cores", lambda: 2)
+    common = dict(cases=[str(case)], solvers=["linear"], runs_root=tmp_path / "runs", report_dir=tmp_path / "rep",
+                  dry_run=True)
+    assert validate(**common, jobs="auto") == 0
+    assert ("on 2 local worker processes (--jobs auto: one per idle core; --jobs 1 runs them one after another "
+            "here)") in capsys.readouterr().err
+    assert validate(**common, jobs="auto", verification=False) == 0  # one run to make: no cluster for it
+    assert "one run after another in this process (--jobs auto: one idle core or one run to make)" in \
+        capsys.readouterr().err
+    r = subprocess.run([sys.executable, "-m", "workbench", "validate", "--cases", str(case), "--dry-run"],
+                       capture_output=True, text=True, cwd=tmp_path, env={**os.environ, "WORKBENCH_JOBS": "many"})
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "$WORKBENCH_JOBS" in r.stderr and "auto or an integer >= 1" in r.stderr
+
+
+def test_jobs_auto_on_two_idle_cores_runs_the_plan_on_a_local_cluster(small_plan, monkeypatch, capsys):
+    """`--jobs auto` with two idle cores (the machine's measurement replaced, so that the test does
+    not depend on the load): the plan goes to a local cluster of two workers and gives the serial
+    plan's runs and report."""
+    import workbench.solvers.threads as threads
+    from workbench.commands.validate import validate
+
+    folder, cases = small_plan
+    monkeypatch.setattr(threads, "idle_cores", lambda cores, interval=0.25: cores)
+    monkeypatch.setattr("workbench.execution.cluster.available_cores", lambda: 2)
+    monkeypatch.setenv("WORKBENCH_RECORDS", str(folder / "reports"))
+    out = folder / "auto"
+    assert validate(cases=[str(c) for c in cases], solvers=SOLVERS, profile="quick", runs_root=out / "runs",
+                    report_dir=out / "report", verification=False, jobs="auto") == 0
+    err = capsys.readouterr().err
+    assert "on 2 local worker processes (--jobs auto" in err and "on a local Dask cluster of 2 worker process(es)" in err
+    assert figures(out / "report") == figures(folder / "serial" / "report")
+    assert run_files(out / "runs") == run_files(folder / "serial" / "runs")

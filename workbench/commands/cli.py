@@ -154,11 +154,13 @@ def cmd_install_openfoam(args) -> int:
     return install_openfoam(dry_run=args.dry_run)
 
 
-def _jobs(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise InputError(None, "--jobs", f"{text!r} is not a number of worker processes", "an integer >= 1") from None
+def _jobs(text: str | None) -> int | str:
+    """--jobs N or auto; not given: $WORKBENCH_JOBS, else 1."""
+    from workbench.execution.cluster import JOBS_ENV, default_jobs, parse_jobs
+
+    if text is None:
+        return parse_jobs(default_jobs(), key=f"${JOBS_ENV}")
+    return parse_jobs(text)
 
 
 def cmd_validate(args) -> int:
@@ -391,9 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--update-baseline", action="store_true",
                    help="accept this report's figures and verification verdicts as the baseline of the profile")
     s.add_argument("--dry-run", action="store_true", help="only print the plan and its expected wall time")
-    s.add_argument("--jobs", default="1", metavar="N",
-                   help="run the plan on a local Dask cluster of N worker processes (default 1: one run after "
-                        "another in this process)")
+    s.add_argument("--jobs", default=None, metavar="N",
+                   help="run the plan on a local Dask cluster of N worker processes; auto: one per idle core "
+                        "(one run after another in this process where only one core is idle or one run is to be "
+                        "made); default $WORKBENCH_JOBS, else 1: one run after another in this process")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the plan on an existing Dask cluster: tcp://HOST:PORT of its `dask scheduler` (or a "
                         "scheduler file); the run root must be on storage every worker sees (docs/cluster.md)")
@@ -455,7 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one solver setting (repeatable)")
     s.add_argument("--runs", help="run root (default: $WORKBENCH_RUNS or ./runs)")
     s.add_argument("--force", action="store_true", help="run again even where complete runs exist")
-    s.add_argument("--jobs", default="1", metavar="N", help="members as tasks of a local Dask cluster of N workers")
+    s.add_argument("--jobs", default=None, metavar="N",
+                   help="members as tasks of a local Dask cluster of N workers; auto: one per idle core; "
+                        "default $WORKBENCH_JOBS, else 1: one after another in this process")
     s.add_argument("--scheduler", metavar="ADDRESS", help="members as tasks of an existing Dask cluster")
     s.set_defaults(func=cmd_ensemble)
 

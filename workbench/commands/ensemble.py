@@ -36,7 +36,7 @@ def check_members(members) -> None:
 
 
 def ensemble(case_name: str, solver: str, members: int, profile: str = "default", runs_root: Path | None = None,
-             overrides: dict | None = None, jobs: int = 1, scheduler: str | None = None, force: bool = False) -> int:
+             overrides: dict | None = None, jobs: int | str = 1, scheduler: str | None = None, force: bool = False) -> int:
     from workbench.compare.case_compare import compare_case
     from workbench.model.case import load_case
     from workbench.solvers.registry import get_solver
@@ -61,11 +61,17 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     print(f"ensemble: {case.name}/{solver}, {members} member(s) ({profile} profile); perturbation: "
           f"{the_solver.perturbation(case, the_solver.resolve_settings(case, tasks[-1].overrides, profile))}",
           file=sys.stderr)
-    expected = [e for e, _ in expected_costs(tasks, runs_root, force)]
+    costs = expected_costs(tasks, runs_root, force)
+    expected = [e for e, _ in costs]
     known = [e for e in expected if e is not None]
     print(f"ensemble: expected wall time {format_seconds(sum(known))} from recorded costs"
           + (f", plus {len(expected) - len(known)} run(s) with no recorded cost" if len(known) < len(expected) else ""),
           file=sys.stderr)
+    from workbench.execution.cluster import local_workers
+
+    from .validate import runs_to_make
+
+    jobs = 1 if scheduler else local_workers(jobs, runs_to_make(costs))
     if jobs > 1 or scheduler:
         from workbench.execution.cluster import execute_on_cluster
 

@@ -10,7 +10,8 @@ What it does, in order:
    earlier runs on this machine (``reports/history/run_costs.csv``), with the total;
 3. runs the plan, one run after another, with each run's own progress line and an overall line
    (runs done / total, elapsed, ETA) after each; a failed run is recorded and the plan goes on.
-   With ``jobs`` > 1 the runs are tasks of a local Dask cluster of that many worker processes,
+   With ``jobs`` > 1 the runs are tasks of a local Dask cluster of that many worker processes
+   (``auto``: one per idle core),
    with ``scheduler`` of an existing Dask cluster (:mod:`workbench.execution.cluster`): a line per
    run started and ended (with its worker), and a status line of the runs going on;
 4. measures the verification checks (``verification.json``), compares every case with its
@@ -163,7 +164,26 @@ def expected_costs(tasks: list[RunTask], runs_root: Path | None, force: bool,
     return out
 
 
-def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], profile: str, stream=None) -> None:
+def runs_to_make(expected: list[tuple[float | None, str]]) -> int:
+    """How many of the plan's runs will run (not reused, not inapplicable)."""
+    return sum(1 for _, source in expected if not source.startswith(("complete run exists", "will not run")))
+
+
+def where_it_runs(workers: int, jobs: int | str, scheduler: str | None) -> str:
+    """The plan's line saying where its runs go."""
+    from workbench.execution.cluster import AUTO
+
+    if scheduler:
+        return f"on the Dask cluster {scheduler}"
+    if workers > 1:
+        why = " (--jobs auto: one per idle core; --jobs 1 runs them one after another here)" if jobs == AUTO else ""
+        return f"on {workers} local worker processes{why}"
+    why = " (--jobs auto: one idle core or one run to make)" if jobs == AUTO else ""
+    return f"one run after another in this process{why}"
+
+
+def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], profile: str, stream=None,
+               where: str = "") -> None:
     stream = stream or sys.stderr
     n_ver = sum(t.purpose.startswith("verification") for t in tasks)
     stream.write(f"validate: plan for profile {profile!r}: {len(tasks)} runs ({n_ver} verification, "
@@ -175,7 +195,7 @@ def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], p
     unknown = sum(1 for s, _ in expected if s is None)
     stream.write(f"validate: expected wall time {format_seconds(sum(known))} on this machine from recorded costs"
                  + (f", plus {unknown} run(s) with no recorded cost (first run of that case and solver)" if unknown else "")
-                 + "\n")
+                 + ("" if not where else f"; {where}") + "\n")
     from workbench.solvers.registry import get_solver
 
     if any(t.purpose.startswith("verification:") and get_solver(t.solver).chaotic for t in tasks):
@@ -187,12 +207,13 @@ def print_plan(tasks: list[RunTask], expected: list[tuple[float | None, str]], p
     stream.flush()
 
 
-def check_execution(jobs: int, scheduler: str | None) -> None:
-    """--jobs N (a positive integer) or --scheduler ADDRESS, not both."""
-    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
-        raise InputError(None, "--jobs", f"{jobs!r} is not a number of worker processes", "an integer >= 1")
+def check_execution(jobs: int | str, scheduler: str | None) -> None:
+    """--jobs N (a positive integer) or auto, or --scheduler ADDRESS (with --jobs auto or 1), not both."""
+    from workbench.execution.cluster import AUTO, parse_jobs
+
+    jobs = parse_jobs(jobs)
     if scheduler:
-        if jobs != 1:
+        if jobs not in (1, AUTO):
             raise InputError(None, "--jobs", "--jobs starts a local cluster; with --scheduler the cluster's "
                              "workers run the plan", "--jobs N or --scheduler ADDRESS")
         from workbench.execution.cluster import check_scheduler_address
@@ -203,7 +224,7 @@ def check_execution(jobs: int, scheduler: str | None) -> None:
 def validate(cases: list[str] | None = None, solvers: list[str] | None = None, profile: str = "default",
              runs_root: Path | None = None, report_dir: Path | None = None, force: bool = False,
              verification: bool = True, update_baseline: bool = False, dry_run: bool = False,
-             history_dir: Path | None = None, baseline_dir: Path | None = None, jobs: int = 1,
+             history_dir: Path | None = None, baseline_dir: Path | None = None, jobs: int | str = 1,
              scheduler: str | None = None, convergence: bool = False, ensemble: int = 1) -> int:
     from workbench.solvers.threads import thread_count
 
@@ -237,14 +258,17 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
 
     tasks = build_tasks(case_names, chosen, profile, verification, convergence, ensemble)
     expected = expected_costs(tasks, runs_root, force)
-    print_plan(tasks, expected, profile)
+    from workbench.execution.cluster import local_workers
+
+    workers = 1 if scheduler else local_workers(jobs, runs_to_make(expected))
+    print_plan(tasks, expected, profile, where=where_it_runs(workers, jobs, scheduler))
     for name, why in unavailable.items():
         print(f"validate: {name} is not in the plan: {why}", file=sys.stderr)
     if dry_run:
         return 0
 
     t0 = time.perf_counter()
-    results, interrupted = _execute(tasks, [e for e, _ in expected], runs_root, force, jobs, scheduler)
+    results, interrupted = _execute(tasks, [e for e, _ in expected], runs_root, force, workers, scheduler)
     if not interrupted and verification:
         # second pass: members of the checks that a chaotic solver's one run left undecided
         from workbench.verification import undecided_member_tasks
@@ -253,8 +277,10 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
         if more:
             print_undecided(more)
             tasks = tasks + more
-            extra, interrupted = _execute(more, [e for e, _ in expected_costs(more, runs_root, force)], runs_root,
-                                          force, jobs, scheduler)
+            expected_more = expected_costs(more, runs_root, force)
+            extra, interrupted = _execute(more, [e for e, _ in expected_more], runs_root, force,
+                                          1 if scheduler else local_workers(jobs, runs_to_make(expected_more)),
+                                          scheduler)
             results = results + extra
     problems = [] if interrupted else write_convergence_studies(tasks, runs_root, profile)
     return _finish(results, tasks, case_names, chosen, profile, runs_root, report_dir, update_baseline,
@@ -263,7 +289,8 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
 
 def _execute(tasks: list[RunTask], costs: list, runs_root: Path | None, force: bool, jobs: int,
              scheduler: str | None) -> tuple[list[TaskResult], bool]:
-    """(results, interrupted): the tasks run here or on a Dask cluster; on Ctrl-C the results so far."""
+    """(results, interrupted): the tasks run here (``jobs`` 1) or on a Dask cluster (a local one of
+    ``jobs`` workers, or ``scheduler``'s); on Ctrl-C the results so far."""
     done: list[tuple[int, TaskResult]] = []
     try:
         if jobs > 1 or scheduler:

@@ -48,12 +48,56 @@ from .costs import expected_makespan
 from .plan import PlanProgress, RunTask, TaskResult, run_task
 from .progress import format_seconds
 
+#: ``--jobs auto``: one local worker per idle core. Not the default (``--jobs`` is 1, one run after
+#: another in the command's process, unless ``$WORKBENCH_JOBS`` says otherwise): measured on this
+#: 2-core machine the quick plan took 12:49 serial and 11:19 with two workers (docs/cluster.md)
+AUTO = "auto"
+JOBS_ENV = "WORKBENCH_JOBS"
 STATUS_EVERY_S = 30.0
 #: a running run tells its client how far it is at most this often
 PROGRESS_EVERY_S = 2.0
 CONNECT_TIMEOUT_S = 20.0
 MARKER_PREFIX = ".workbench-client-"
 ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc|ws|wss)://\S+$")
+
+
+def default_jobs() -> str:
+    """What ``--jobs`` is when it is not given: ``$WORKBENCH_JOBS``, else 1."""
+    return os.environ.get(JOBS_ENV, "").strip() or "1"
+
+
+def parse_jobs(value: int | str, key: str = "--jobs") -> int | str:
+    """``--jobs`` as given: ``auto`` or a number of worker processes >= 1; anything else is a one-line
+    user error naming the key (``$WORKBENCH_JOBS`` where the value came from there)."""
+    if isinstance(value, str) and value.strip().lower() == AUTO:
+        return AUTO
+    try:
+        jobs = int(value)
+    except (TypeError, ValueError):
+        jobs = 0
+    if isinstance(value, bool) or jobs < 1 or (isinstance(value, float) and value != jobs):
+        raise InputError(None, key, f"{value!r} is not a number of worker processes", "auto or an integer >= 1")
+    return jobs
+
+
+def local_workers(jobs: int | str, runs_to_make: int) -> int:
+    """The local worker processes of ``jobs``: N as given, or for ``auto`` one per idle core (the
+    cores that other work leaves idle now, :func:`workbench.solvers.threads.idle_cores`), no more than
+    the runs to make. 1 means no cluster: the runs one after another in this process.
+
+    What it is for: a machine with more cores than one run uses. The quick profile's in-house runs
+    stay on one thread (a second one costs more than it saves below ~4 000 particles, docs/mps.md),
+    so a serial plan leaves the other cores idle while they run; interFoam's runs, on the other
+    hand, take the idle cores as MPI ranks in a serial plan and only one core each on a worker
+    (docs/cluster.md, "One machine")."""
+    jobs = parse_jobs(jobs)
+    if jobs != AUTO:
+        return jobs
+    if runs_to_make < 2:
+        return 1
+    from workbench.solvers.threads import idle_cores
+
+    return max(1, min(idle_cores(available_cores()), runs_to_make))
 
 
 # --------------------------------------------------------------------------------------------
