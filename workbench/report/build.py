@@ -101,6 +101,20 @@ class _FigureSink:
                            "caption": name})
 
 
+#: the table of runs marks a run whose initial water differs from the case's by more than this
+WATER_HELD_TOLERANCE_PCT = 2.0
+
+
+def _water_held(meta: dict) -> dict[str, Any]:
+    """The run's initial water against the case's, where the solver records it (the MPS schemes:
+    whole rows and columns of particles; details.initial_water): the table's text and its flag."""
+    water = (meta.get("details") or {}).get("initial_water") or {}
+    error = water.get("error_pct")
+    if error is None:
+        return {"water": "-", "water_off": False}
+    return {"water": f"{error:+.1f} %", "water_off": abs(error) > WATER_HELD_TOLERANCE_PCT}
+
+
 def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interactive: bool = True) -> dict[str, Any]:
     from . import interactive as live
 
@@ -117,7 +131,7 @@ def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interact
         "experiment_note": case.experiment.note,
         "runs": [{"solver": f"{s} (imported)" if r.meta.get("imported") else s,  # workbench import: marked
                   "status": run_status(r), "resolution": format_resolution(r.resolution) or "-",
-                  "counts": format_counts(r.meta.get("counts")),
+                  "counts": format_counts(r.meta.get("counts")), **_water_held(r.meta),
                   "steps": r.meta.get("steps"), "wall": r.meta.get("wall_time_s"),
                   "hf": _fmt(cmp.pooled_hf.get(s)),
                   "commit": (r.meta.get("git_commit") or "")[:12], "path": r.path} for s, r in cmp.runs.items()],

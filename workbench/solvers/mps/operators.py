@@ -873,3 +873,76 @@ def shifting_displacement(pos, vel, kind, surface, start, nbr, n_fluid, re, kern
         scale = -sigma * l0 * l0
         out[i, 0] = scale * gx
         out[i, 1] = scale * gy
+
+
+@njit(cache=True)
+def surface_normals(pos, surface, start, nbr, n_fluid, re, kernel, out):  # the direction of Eq. (13)'s F
+    """Unit outward normal of each fluid surface particle: the direction of sum_j (r_i - r_j) / r w(r)
+    over its neighbours (walls and dummies included), which points away from where its neighbours
+    are; zero for the other particles and for a particle with no neighbour (a lone droplet)."""
+    for i in range(n_fluid):
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        if not surface[i]:
+            continue
+        fx = 0.0
+        fy = 0.0
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            r = np.sqrt(dx * dx + dy * dy)
+            if r <= 0.0 or r >= re:
+                continue
+            w = weight(r, re, kernel) / r
+            fx += dx * w
+            fy += dy * w
+        norm = np.sqrt(fx * fx + fy * fy)
+        if norm > 1e-12:
+            out[i, 0] = fx / norm
+            out[i, 1] = fy / norm
+
+
+@njit(cache=True)
+def half_spacing_surface_pressure(normals, force, surface, n_fluid, rho, depth, out):
+    """p_s = rho d max(0, -f . n) at each fluid surface particle (0 elsewhere): the pressure a depth d
+    (half a spacing) below a free surface of outward normal n under the body force f, i.e. the value
+    that puts p = 0 on the surface of the particle's cell instead of at its centre (docs/mps.md,
+    "Tanks of one's own"). ``force`` is (1, 2) (uniform) or (n_fluid, 2)."""
+    per_particle = force.shape[0] > 1
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for i in range(n_fluid):
+        if not surface[i]:
+            continue
+        f = i if per_particle else 0
+        pressing = -(force[f, 0] * normals[i, 0] + force[f, 1] * normals[i, 1])
+        if pressing > 0.0:
+            out[i] = rho * depth * pressing
+
+
+@njit(cache=True)
+def lift_surface_pressure(pos, kind, surface, start, nbr, n_rows, re_laplacian, kernel, coefficient, p_surface, b,
+                          laplacian=EQ8):  # Eq. (8) / HL with known Dirichlet values
+    """b_i += coefficient sum_j w_ij p_j over the surface neighbours j of each non-surface row i: the
+    known pressures of the Dirichlet rows moved to the right-hand side (:func:`ppe_matrix` leaves
+    their columns out, which is the same when they are 0)."""
+    for i in range(n_rows):
+        if surface[i]:
+            continue
+        acc = 0.0
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for k in range(start[i], start[i + 1]):
+            j = nbr[k]
+            if kind[j] == DUMMY or not surface[j] or p_surface[j] == 0.0:
+                continue
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            r = np.sqrt(dx * dx + dy * dy)
+            if r >= re_laplacian:
+                continue
+            acc += laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
+        b[i] += coefficient * acc

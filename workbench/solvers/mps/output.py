@@ -12,8 +12,9 @@ of the fluid particles.
 
 * The colour function is a Wendland C2 sum over the fluid particles with radius
   ``COLOUR_RADIUS`` = 2.5 l0, normalised so that a full square lattice gives 1, on a grid of
-  spacing l0 / 2. The particles are mirrored across lines half a spacing inside each wall (the wall
-  particles' own row is where the fluid would continue), so the contour meets the walls instead of
+  spacing l0 / 2. The particles are mirrored across the walls' effective surfaces, half a spacing
+  inside each wall (the wall particles' own row is where the fluid would continue; on the midway
+  layout those surfaces are the walls themselves), so the contour meets the walls instead of
   running along them.
 * The iso-level is 1/2: the edge of the volume the particles stand for (each particle stands for
   an l0 x l0 cell), half a spacing above the centres of a flat top row (0.49 l0 at this radius): a
@@ -91,17 +92,20 @@ def _mirrored(points: np.ndarray, lines_x: tuple[float, float], lines_y: tuple[f
     return np.vstack(out)
 
 
-def colour_function(fluid_pos: np.ndarray, length: float, height: float,
-                    l0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """(x nodes, y nodes, colour[x, y] normalised to 1 in a full lattice, iso-level of the surface)."""
+def colour_function(fluid_pos: np.ndarray, length: float, height: float, l0: float,
+                    inset: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(x nodes, y nodes, colour[x, y] normalised to 1 in a full lattice, iso-level of the surface).
+    ``inset``: how far inside the tank outline the walls' effective surfaces lie, where the particles
+    are mirrored (l0 / 2 for the paper's layout, the default; 0 for the midway layout)."""
     radius = COLOUR_RADIUS * l0
     spacing = 0.5 * l0
     nx = int(np.ceil(length / spacing - 1e-9)) + 1
     ny = int(np.ceil(height / spacing - 1e-9)) + 1
     x = spacing * np.arange(nx)
     y = spacing * np.arange(ny)
-    points = _mirrored(np.ascontiguousarray(fluid_pos, dtype=float), (0.5 * l0, length - 0.5 * l0),
-                       (0.5 * l0, height - 0.5 * l0), radius)
+    inset = 0.5 * l0 if inset is None else inset
+    points = _mirrored(np.ascontiguousarray(fluid_pos, dtype=float), (inset, length - inset),
+                       (inset, height - inset), radius)
     field = np.zeros((nx, ny))
     _scatter(points, 0.0, 0.0, spacing, nx, ny, radius, field)
     return x, y, field / full_lattice_sum(l0, radius), SURFACE_LEVEL
@@ -167,12 +171,13 @@ def region_area(line: np.ndarray, length: float, height: float, tol: float) -> f
     return enclosed_area(polygon)
 
 
-def free_surface_polylines(fluid_pos: np.ndarray, length: float, height: float, l0: float) -> list[np.ndarray]:
+def free_surface_polylines(fluid_pos: np.ndarray, length: float, height: float, l0: float,
+                           inset: float | None = None) -> list[np.ndarray]:
     """The free surface of the fluid particles as polylines (tank frame, clipped to the tank): the
     colour function's iso-line, without the closed loops smaller than ``MIN_LOOP_AREA`` l0^2."""
     if len(fluid_pos) == 0:
         return []
-    x, y, colour, level = colour_function(fluid_pos, length, height, l0)
+    x, y, colour, level = colour_function(fluid_pos, length, height, l0, inset)
     generator = contourpy.contour_generator(x=x, y=y, z=colour.T)
     lines = []
     for line in generator.lines(level):
@@ -196,6 +201,6 @@ def write_particles(snapshot_dir: Path, t: float, pos: np.ndarray, vel: np.ndarr
 
 
 def write_snapshot(snapshot_dir: Path, t: float, pos, vel, pressure, kind, surface, n_fluid: int,
-                   length: float, height: float, l0: float) -> None:
+                   length: float, height: float, l0: float, inset: float | None = None) -> None:
     write_particles(snapshot_dir, t, pos, vel, pressure, kind, surface)
-    write_surface(snapshot_dir, t, free_surface_polylines(pos[:n_fluid], length, height, l0))
+    write_surface(snapshot_dir, t, free_surface_polylines(pos[:n_fluid], length, height, l0, inset))

@@ -13,7 +13,17 @@ Each outline is spaced uniformly along its sides with the spacing nearest to l0,
 sides are multiples of l0 gets the exact lattice (case1 at 6 mm: 199 x 20 = 3 980 fluid and
 1 824 wall + dummy particles, as in the paper); other tanks get outlines within a few per cent of
 l0. Order in the arrays: fluid first, then wall, then dummy (indices never change during a run).
+
+That is the ``wall_lines`` layout, the paper's. Its particles stand for cells of l0 x l0 centred on
+them, so the walls' effective surfaces lie half a spacing inside the tank: the water fills L - l0
+of the length (short by l0 h of its volume), and the bottom's effective surface is l0 / 2 above
+the floor. The ``midway`` layout (``mps-enhanced``, setting ``particle_layout``) puts every wall and
+dummy outline half a spacing further out (the first at -l0 / 2, L + l0 / 2, ...) and the fluid on
+the cell centres ((i + 1/2) l0, (j + 1/2) l0) inside the water, so the effective walls are the
+tank's own and a layer of depth h is h / l0 rows whose cells fill it exactly (case1 at 6 mm:
+200 x 20 = 4 000 fluid particles).
 """
+
 
 from __future__ import annotations
 
@@ -24,6 +34,8 @@ import numpy as np
 from workbench.model.case import Case
 
 FLUID, WALL, DUMMY = 0, 1, 2
+#: where the particles sit (docs/mps.md, "Tanks of one's own"): the paper's, or the cell centres
+LAYOUTS = ("wall_lines", "midway")
 
 
 @dataclass
@@ -57,34 +69,48 @@ def outline(x0: float, y0: float, x1: float, y1: float, l0: float) -> np.ndarray
     return np.vstack([bottom, top, left, right])
 
 
-def fluid_lattice(case: Case, l0: float) -> np.ndarray:
-    length, height = case.tank.length, case.tank.height
+def _lattice_axis(extent: float, l0: float, layout: str) -> np.ndarray:
+    """The fluid sites along one tank side of length ``extent``: l0, 2 l0, ... at least l0 from both
+    wall lines (``wall_lines``), or the cell centres l0 / 2, 3 l0 / 2, ... inside it (``midway``)."""
     eps = 1e-6 * l0
-    xs = l0 * np.arange(1, int(np.floor((length - l0 + eps) / l0)) + 1)
-    ys = l0 * np.arange(1, int(np.floor((height - l0 + eps) / l0)) + 1)
-    x, y = np.meshgrid(xs, ys, indexing="ij")
+    if layout == "midway":
+        return l0 * (0.5 + np.arange(int(np.floor((extent + eps) / l0))))
+    return l0 * np.arange(1, int(np.floor((extent - l0 + eps) / l0)) + 1)
+
+
+def wall_offset(layout: str, l0: float) -> float:
+    """How far outside the tank outline the first wall outline lies: 0 or l0 / 2."""
+    return 0.5 * l0 if layout == "midway" else 0.0
+
+
+def fluid_lattice(case: Case, l0: float, layout: str = "wall_lines") -> np.ndarray:
+    eps = 1e-6 * l0
+    x, y = np.meshgrid(_lattice_axis(case.tank.length, l0, layout), _lattice_axis(case.tank.height, l0, layout),
+                       indexing="ij")
     x, y = x.ravel(), y.ravel()
     keep = case.water.signed_distance(x, y) >= -eps
     return np.column_stack([x[keep], y[keep]])
 
 
-def full_tank_lattice(case: Case, l0: float) -> np.ndarray:
+def full_tank_lattice(case: Case, l0: float, layout: str = "wall_lines") -> np.ndarray:
     """The fluid lattice sites of the whole tank (as if it were full): the reference neighbourhood of
     the wall particles (the enhanced scheme's PPE, :func:`workbench.solvers.mps.operators.ppe_matrix`)."""
-    length, height = case.tank.length, case.tank.height
-    eps = 1e-6 * l0
-    xs = l0 * np.arange(1, int(np.floor((length - l0 + eps) / l0)) + 1)
-    ys = l0 * np.arange(1, int(np.floor((height - l0 + eps) / l0)) + 1)
-    x, y = np.meshgrid(xs, ys, indexing="ij")
+    x, y = np.meshgrid(_lattice_axis(case.tank.length, l0, layout), _lattice_axis(case.tank.height, l0, layout),
+                       indexing="ij")
     return np.column_stack([x.ravel(), y.ravel()])
 
 
-def build_particles(case: Case, l0: float, wall_layers: int = 1, dummy_layers: int = 2) -> ParticleSet:
+def build_particles(case: Case, l0: float, wall_layers: int = 1, dummy_layers: int = 2,
+                    layout: str = "wall_lines") -> ParticleSet:
     length, height = case.tank.length, case.tank.height
-    fluid = fluid_lattice(case, l0)
+    if layout not in LAYOUTS:
+        raise ValueError(f"particle layout {layout!r}: one of {', '.join(LAYOUTS)}")
+    fluid = fluid_lattice(case, l0, layout)
+    first = wall_offset(layout, l0)
     walls, dummies = [], []
     for k in range(wall_layers + dummy_layers):
-        ring = outline(-k * l0, -k * l0, length + k * l0, height + k * l0, l0)
+        d = first + k * l0
+        ring = outline(-d, -d, length + d, height + d, l0)
         (walls if k < wall_layers else dummies).append(ring)
     wall = np.vstack(walls) if walls else np.zeros((0, 2))
     dummy = np.vstack(dummies) if dummies else np.zeros((0, 2))

@@ -40,7 +40,7 @@ from .output import write_snapshot
 from workbench.solvers.base import ensemble_member
 from workbench.solvers.perturbation import displaced_positions
 
-from .particles import DUMMY, WALL, build_particles, full_tank_lattice as _full_fluid_lattice
+from .particles import DUMMY, WALL, build_particles, full_tank_lattice as _full_fluid_lattice, wall_offset
 from .ppe import PressureSolver
 from .scheme import WATER_COMPRESSIBILITY, Fields, Parameters, Scheme, surface_flags
 
@@ -68,7 +68,8 @@ class Simulation:
         self.motion = TankMotion.from_case(case)
         self.rho = case.fluid.density
         self.nu = case.fluid.kinematic_viscosity
-        self.particles = build_particles(case, l0, settings["wall_layers"], settings["dummy_layers"])
+        self.layout = settings.get("particle_layout", "wall_lines")
+        self.particles = build_particles(case, l0, settings["wall_layers"], settings["dummy_layers"], self.layout)
         particles = self.particles
         self.n_fluid, self.n_rows, self.n_particles = particles.n_fluid, particles.n_rows, particles.n
         self.pos = particles.pos.copy()
@@ -130,10 +131,16 @@ class Simulation:
         # enhanced scheme: the air side of a row's Laplacian stencil as neighbours at p = 0
         self.full_occupancy = self._full_tank_occupancy() if settings.get("ppe_air_neighbours", False) else None
         self.probe_members = self._probe_members(settings["probe_radius"] * l0)
+        self.probe_shift = self._probe_normal_shifts() if wall_offset(self.layout, l0) > 0.0 else None
         self.dummy_idx, self.dummy_wall = self._dummy_to_wall()
         self.timers = Timers()
         # bounds beyond which a fluid particle has left the tank (half a spacing behind the wall row)
-        self.bounds = (-0.5 * l0, -0.5 * l0, length + 0.5 * l0, height + 0.5 * l0)
+        behind = wall_offset(self.layout, l0) + 0.5 * l0
+        self.bounds = (-behind, -behind, length + behind, height + behind)
+        #: surface rows at rho (l0 / 2) max(0, -f . n) instead of 0 (setting surface_pressure)
+        self.surface_offset = settings.get("surface_pressure", "zero") == "half_spacing"
+        self.surface_normal = np.zeros((self.n_fluid, 2))
+        self.p_surface = np.zeros(self.n_rows)
         self.dt_history: list[float] = []
         self.collisions = 0
         self.max_speed_seen = 0.0
@@ -184,7 +191,7 @@ class Simulation:
         tank (what ``ppe_matrix`` compares the particles actually there with)."""
         occupancy = np.full(self.n_rows, self.lattice.laplacian_weight_sum)
         walls = np.flatnonzero(self.kind == WALL)
-        lattice = _full_fluid_lattice(self.case, self.l0)
+        lattice = _full_fluid_lattice(self.case, self.l0, self.layout)
         solid = self.pos[self.kind != 0]
         others = np.vstack([lattice, solid])
         tree = cKDTree(others)
@@ -195,8 +202,47 @@ class Simulation:
             occupancy[i] = float((laplacian_weights(r, radius, self.params.kernel, self.laplacian) * (r > 0.0)).sum())
         return occupancy
 
-    def probe_values(self) -> np.ndarray:
-        return np.array([self.p[m].mean() for m in self.probe_members])
+    def initial_water(self) -> dict:
+        """The water the particles stand for (each an l0 x l0 cell) against the case's: a lattice
+        holds whole rows and columns, so a depth that is not a multiple of l0 is rounded (down on
+        the paper's layout: the rows l0, 2 l0, ... <= h; to the nearest row on the midway layout),
+        and the paper's layout also leaves l0 of the tank's length dry. On spheric10 (93 mm) at the
+        quick 12 mm that is 7 rows, 84 mm: a shallower layer whose waves are slower."""
+        area = float(self.n_fluid) * self.l0 * self.l0
+        case_area = float(self.case.water.area)
+        error = 100.0 * (area / case_area - 1.0) if case_area > 0 else float("nan")
+        return {"particle_area_m2": round(area, 8), "case_area_m2": round(case_area, 8),
+                "error_pct": round(error, 3), "layout": self.layout}
+
+    def _probe_normal_shifts(self) -> list[np.ndarray]:
+        """Per probe, from each member wall particle to the wall surface along the wall's normal: the
+        midway layout's wall particles sit half a spacing behind it (:func:`probe_values`)."""
+        from workbench.model.case import wall_normal
+
+        shifts = []
+        for probe, members in zip(self.case.probes, self.probe_members):
+            normal = np.array(wall_normal(probe.wall))
+            d = (np.array([probe.x, probe.y])[None, :] - self.pos[members]) @ normal
+            shifts.append(d[:, None] * normal[None, :])
+        return shifts
+
+    def probe_values(self, t: float = 0.0) -> np.ndarray:
+        """The mean pressure of each probe's wall particles. On the midway layout each wet one's
+        pressure is carried to the wall surface first, p + rho f . d with d its wall-normal distance to
+        it: at a rigid flat wall the normal velocity vanishes, so dp/dn = rho f . n exactly (f the body
+        force of the tank frame); the paper's layout has its wall particles on the wall itself."""
+        if self.probe_shift is None:
+            return np.array([self.p[m].mean() for m in self.probe_members])
+        values = np.empty(len(self.probe_members))
+        for k, (members, shift) in enumerate(zip(self.probe_members, self.probe_shift)):
+            p = self.p[members]
+            if self.motion.rotates:
+                force = self.motion.body_force(self.pos[members], t, velocity=np.zeros((len(members), 2)))
+            else:
+                force = self.motion.uniform_body_force(t)[None, :]
+            carried = np.where(p > 0.0, np.maximum(p + self.rho * (force * shift).sum(axis=1), 0.0), 0.0)
+            values[k] = carried.mean()
+        return values
 
     # ---- the step -------------------------------------------------------------------------------
 
@@ -279,6 +325,8 @@ class Simulation:
         operators.velocity_divergence(self.pos, rest, lists.short_start, lists.short_nbr, self.n_rows,
                                       lattice.re_density, self.params.kernel, lattice.n0, divergence)
         b = np.where(self.surface, 0.0, -self.rho * divergence)
+        if self.surface_offset:
+            self._surface_values(t, b)
         # incompressible: the quasi-compressibility (kappa ~ 1e-7 / Pa) would lower this pressure by
         # ~40 % in one solve; water's own kappa only keeps A regular
         dt = self.settings["dt_max"]
@@ -289,6 +337,21 @@ class Simulation:
         p, ok = self.ppe.solve(matrix, b, self.p[: self.n_rows])
         self._accept_pressure(p, ok, t, 0, "initial pressure equation")
         return self.ppe.stats.last_iterations
+
+    def _surface_values(self, t: float, b: np.ndarray) -> None:
+        """The surface rows' Dirichlet values p_s = rho (l0 / 2) max(0, -f . n) into b: on their own
+        rows (the diagonal is surface_diag) and moved to the right-hand side of their neighbours'."""
+        lattice, lists = self.lattice, self.lists
+        operators.surface_normals(self.pos, self.surface, lists.short_start, lists.short_nbr, self.n_fluid,
+                                  lattice.re_density, self.params.kernel, self.surface_normal)
+        force = np.ascontiguousarray(self.body_force(t), dtype=float)
+        operators.half_spacing_surface_pressure(self.surface_normal, force, self.surface, self.n_fluid, self.rho,
+                                                0.5 * self.l0, self.p_surface)
+        b[: self.n_fluid] = np.where(self.surface[: self.n_fluid], self.surface_diag * self.p_surface[: self.n_fluid],
+                                     b[: self.n_fluid])
+        operators.lift_surface_pressure(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
+                                        self.n_rows, lattice.re_laplacian, self.params.kernel,
+                                        lattice.laplacian_coefficient, self.p_surface, b, self.laplacian)
 
     def _accept_pressure(self, p: np.ndarray, ok: bool, t: float, step: int, what: str) -> None:
         """A solve's pressure becomes the state: fail if it did not converge, clip p < 0 (setting),
@@ -312,6 +375,8 @@ class Simulation:
         b = self.scheme.ppe_source(fields, self.surface, dt, self.params)
         compressibility = self.rho * self.settings["compressibility"] / dt**2
         operators.quasi_compressibility_source(self.p[: self.n_rows], compressibility, self.surface, b)
+        if self.surface_offset:
+            self._surface_values(t, b)
         t0 = timers.add("ppe_source", t0)
         if self.one_list:  # the pair weights of fields_with_sums, at these positions
             matrix = operators.ppe_matrix_from_weights(self.kind, self.surface, lists.short_start, lists.short_nbr,
@@ -420,7 +485,8 @@ class Simulation:
         surface = np.zeros(self.n_particles, np.int8)
         surface[: self.n_rows] = self.surface
         write_snapshot(run_dir.snapshot_dir, t, self.pos, self.vel, self.p, self.kind, surface, self.n_fluid,
-                       self.case.tank.length, self.case.tank.height, self.l0)
+                       self.case.tank.length, self.case.tank.height, self.l0,
+                       0.5 * self.l0 - wall_offset(self.layout, self.l0))
 
     def run(self, run_dir, progress) -> dict:
         case = self.case
@@ -429,7 +495,7 @@ class Simulation:
         pending_snapshots = sorted(float(s) for s in case.run.snapshot_times)
         t, step = 0.0, 0
         self.initial_pressure(0.0)
-        run_dir.sampler.push(0.0, self.probe_values())
+        run_dir.sampler.push(0.0, self.probe_values(0.0))
         centre = ProbeSampler(case.run.sample_times, ["x_m", "y_m"])
         centre.push(0.0, self.fluid_centre_of_mass())
         if pending_snapshots and pending_snapshots[0] <= 0.0:
@@ -451,7 +517,7 @@ class Simulation:
                 step += 1
                 self.dt_history.append(dt)
                 self.check(t, step)
-                run_dir.sampler.push(t, self.probe_values())
+                run_dir.sampler.push(t, self.probe_values(t))
                 centre.push(t, self.fluid_centre_of_mass())
                 self.timers.add("other", t0)
                 while pending_snapshots and pending_snapshots[0] <= t + 1e-12:
@@ -482,6 +548,7 @@ class Simulation:
             "probe_radius_m": self.settings["probe_radius"] * self.l0,
             "scheme": self.scheme.describe(),
             "frame": "tank frame, body force from workbench.model.motion (walls at rest)",
+            "initial_water": self.initial_water(),
         }
         if self.scheme.stabiliser != "none":
             details["max_shift_over_l0"] = round(self.max_shift / self.l0, 5)

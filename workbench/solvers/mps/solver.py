@@ -112,10 +112,23 @@ ENHANCED_SETTINGS = (
          "enters the PPE as neighbours at p = 0 (false: left out, Eq. (8) as printed)"),
     flag("walls_above_water_dry", True, "a wall particle whose fluid neighbours within re are all surface particles "
          "has p = 0 (it stands above the water line)"),
+    choice("particle_layout", "wall_lines", ("wall_lines", "midway"),
+           "where the particles sit: wall_lines = wall particles on the tank outline, fluid from l0 (the "
+           "paper's; the effective walls half a spacing inside), midway = the outlines half a spacing outside "
+           "and the fluid on the cell centres (the effective walls are the tank's)"),
+    choice("surface_pressure", "zero", ("zero", "half_spacing"),
+           "the Dirichlet value of a surface particle: zero = p = 0 at its centre (the paper's), half_spacing "
+           "= rho (l0 / 2) max(0, -f . n), the pressure half a spacing below a surface of normal n under the "
+           "body force f, so that p = 0 lies on its cell's surface"),
     number("correction_min_eigenvalue", 0.2, "corrected gradient: the correction matrix is the identity where the "
            "smaller eigenvalue of its inverse is below this (1 on a full lattice, 1/2 at a flat free surface)",
            minimum=0.0, maximum=1.0, minimum_open=True),
 )
+
+
+#: a run whose particles hold more than this much too little or too much water says so as it starts
+#: (and the report's table of runs shows every run's figure)
+WATER_WARNING_PCT = 2.0
 
 
 class MPSSolver(Solver):
@@ -192,6 +205,12 @@ class MPSSolver(Solver):
         if sim.n_fluid == 0:
             raise InputError(case.path, "water", f"no fluid particle fits at l0 = {settings['resolution']:g} m",
                              "a finer --resolution or more water")
+        water = sim.initial_water()
+        if abs(water["error_pct"]) > WATER_WARNING_PCT:
+            progress.message(f"MPS {scheme.name}: the particles hold {water['error_pct']:+.1f} % of the case's water "
+                             f"({water['particle_area_m2']:.4g} against {water['case_area_m2']:.4g} m2: whole rows and "
+                             f"columns of l0 = {settings['resolution']:g} m); a spacing that divides the depth "
+                             "holds it better (meta.json details.initial_water)")
         details = sim.run(run_dir, progress)
         particles = sim.particles
         return SolverResult(
