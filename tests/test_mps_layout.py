@@ -114,7 +114,7 @@ def test_the_initial_water_a_lattice_holds_is_recorded_and_warned_about():
     case = load_case("spheric10")
     solver = get_solver("mps-enhanced")
     for layout, columns, rows in (("wall_lines", 74, 7), ("midway", 75, 8)):
-        settings = solver.resolve_settings(case, {"particle_layout": layout}, "quick")
+        settings = solver.resolve_settings(case, {"particle_layout": layout, "resolution": 0.012}, "quick")
         sim = Simulation(case, settings, solver.scheme_for(settings))
         water = sim.initial_water()
         expected = 100.0 * (columns * rows * 0.012**2 / (0.9 * 0.093) - 1.0)
@@ -130,3 +130,24 @@ def test_the_report_marks_a_run_whose_water_is_off():
                                                                                   "water_off": True}
     assert _water_held({"details": {"initial_water": {"error_pct": -0.5}}}) == {"water": "-0.5 %", "water_off": False}
     assert _water_held({"details": {}}) == {"water": "-", "water_off": False}  # a solver that does not record it
+
+
+def test_the_default_spacing_of_a_layer_divides_its_depth_into_whole_rows():
+    """Without --resolution a layer gets the spacing nearest to the profile's that divides its depth:
+    spheric10's 93 mm as 16 and 8 rows (5.8125, 11.625 mm; the paper's layout then holds 8 rows of 76
+    columns at 11.625 mm, -1.8 % of the water, against -10.9 % at 12 mm), case1's 0.12 m at 6 and
+    12 mm as before; a water column (no depth) keeps the profile's spacing."""
+    from workbench.solvers.mps.solver import default_resolution
+
+    spheric = load_case("spheric10")
+    assert default_resolution(spheric, "default") == pytest.approx(0.093 / 16, rel=1e-9)
+    assert default_resolution(spheric, "quick") == pytest.approx(0.093 / 8, rel=1e-9)
+    assert default_resolution(load_case("case1"), "default") == 0.006
+    assert default_resolution(load_case("case1"), "quick") == 0.012
+    assert default_resolution(CHECKS["dam_break"].case(), "quick") == 0.012
+    solver = get_solver("mps")
+    settings = solver.resolve_settings(spheric, {}, "quick")
+    sim = Simulation(spheric, settings, solver.scheme_for(settings))
+    assert sim.n_fluid == 8 * 76
+    assert sim.initial_water()["error_pct"] == pytest.approx(100 * (8 * 76 * (0.093 / 8) ** 2 / 0.0837 - 1), abs=1e-3)
+    assert abs(sim.initial_water()["error_pct"]) < 2.0

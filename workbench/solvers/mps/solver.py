@@ -18,9 +18,22 @@ DEFAULT_SPACING = {"default": 0.006, "quick": 0.012}
 MAX_FLUID_PARTICLES = {"default": 40_000, "quick": 3_000}
 
 def default_resolution(case: Case, profile: str) -> float:
+    """The profile's spacing (coarser where the water would need too many particles), and for a
+    layer the nearest spacing that divides its depth into whole rows: a lattice holds whole rows, so
+    spheric10's 93 mm at 12 mm would be 7 rows, 84 mm, a layer 10 % too shallow whose waves are
+    slower (docs/mps.md, "Tanks of one's own"); 93 / 8 = 11.625 mm holds it. A spacing given with
+    --resolution is taken as given (the run says how much water it holds)."""
     base = DEFAULT_SPACING.get(profile, DEFAULT_SPACING["default"])
     cap = MAX_FLUID_PARTICLES.get(profile, MAX_FLUID_PARTICLES["default"])
-    return round(max(base, math.sqrt(case.water.area / cap)), 6)
+    finest = math.sqrt(case.water.area / cap)
+    spacing = max(base, finest)
+    depth = case.water.depth
+    if depth:
+        rows = max(1, round(depth / spacing))
+        if depth / rows < finest * (1 - 1e-9):  # one row more than the particle cap allows
+            rows = max(1, math.floor(depth / finest))
+        spacing = depth / rows
+    return round(spacing, 9)
 
 
 def mps_settings(scheme: Scheme, gradient_reference: str, compressibility: float) -> SettingTable:
@@ -29,7 +42,8 @@ def mps_settings(scheme: Scheme, gradient_reference: str, compressibility: float
     return SettingTable(
         resolution(default_resolution, "particle spacing l0",
                    default_text="0.006 (quick 0.012), coarser if the water would need more than 40 000 "
-                                "(quick 3 000) particles"),
+                                "(quick 3 000) particles; for a layer the nearest spacing that divides its depth "
+                                "(spheric10's 93 mm: 5.8125, quick 11.625 mm)"),
         choice("kernel", scheme.kernel, COMPONENT_CHOICES["kernel"],
                "weight function: nonsingular = Eq. (6), koshizuka = Eq. (5)"),
         choice("gradient", scheme.gradient, COMPONENT_CHOICES["gradient"],
