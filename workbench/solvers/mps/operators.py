@@ -933,16 +933,11 @@ def lift_surface_pressure(pos, kind, surface, start, nbr, n_rows, re_laplacian, 
         if surface[i]:
             continue
         acc = 0.0
-        xi = pos[i, 0]
-        yi = pos[i, 1]
         for k in range(start[i], start[i + 1]):
             j = nbr[k]
             if kind[j] == DUMMY or not surface[j] or p_surface[j] == 0.0:
                 continue
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            r = np.sqrt(dx * dx + dy * dy)
-            if r >= re_laplacian:
-                continue
-            acc += laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
+            r = np.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
+            if r < re_laplacian:
+                acc += laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
         b[i] += coefficient * acc
