@@ -18,6 +18,7 @@ from workbench.solvers.mps.simulation import Simulation
 from workbench.solvers.registry import get_solver
 from workbench.verification.checks import CHECKS
 
+#: the two settings of the midway water (mps-enhanced; measured, not its defaults)
 MIDWAY = {"particle_layout": "midway", "surface_pressure": "half_spacing"}
 
 
@@ -25,7 +26,9 @@ def test_the_midway_layout_puts_the_fluid_on_the_cell_centres_and_the_walls_half
     case, l0 = load_case("case1"), 0.006
     paper = build_particles(case, l0)
     midway = build_particles(case, l0, 1, 2, "midway")
-    assert paper.n_fluid == 3980  # unchanged: the paper's layout is the default
+    assert paper.n_fluid == 3980  # the paper's layout: build_particles' default, the paper's schemes'
+    assert get_solver("mps").resolve_settings(case, {}, "default").get("particle_layout") is None
+    assert get_solver("mps-enhanced").resolve_settings(case, {}, "default")["particle_layout"] == "wall_lines"
     assert midway.n_fluid == 4000  # 200 x 20 cells that tile the 1.2 m x 0.12 m layer exactly
     assert midway.n_fluid * l0 * l0 == pytest.approx(case.water.area, rel=1e-12)
     fluid = midway.pos[: midway.n_fluid]
@@ -151,3 +154,71 @@ def test_the_default_spacing_of_a_layer_divides_its_depth_into_whole_rows():
     assert sim.n_fluid == 8 * 76
     assert sim.initial_water()["error_pct"] == pytest.approx(100 * (8 * 76 * (0.093 / 8) ** 2 / 0.0837 - 1), abs=1e-3)
     assert abs(sim.initial_water()["error_pct"]) < 2.0
+
+
+def test_the_one_call_surface_values_equal_the_three_operators():
+    """`surface_dirichlet_values` (what a step calls) against normals + values + the rows' own lift,
+    on case1's particles at 12 mm with the top row as the surface: the same b to round-off."""
+    from workbench.solvers.mps.kernels import lattice_constants
+    from workbench.solvers.mps.neighbours import VerletLists
+
+    case, l0 = load_case("case1"), 0.012
+    ps = build_particles(case, l0, 1, 2, "midway")
+    lat = lattice_constants(l0, 2.1, 2.1, NONSINGULAR, HIGHER_ORDER)
+    lists = VerletLists((-0.1, -0.1, 1.3, 0.7), ps.n_rows, ps.n_fluid, lat.re_density, lat.re_laplacian, 0.0)
+    lists.update(ps.pos)
+    surface = np.zeros(ps.n_rows, np.bool_)
+    surface[: ps.n_fluid] = ps.pos[: ps.n_fluid, 1] > 0.12 - l0
+    force = np.array([[0.3, -9.81]])
+    b0 = np.linspace(0.0, 1.0, ps.n_rows)
+    one, normals, p_s = b0.copy(), np.zeros((ps.n_fluid, 2)), np.zeros(ps.n_rows)
+    operators.surface_dirichlet_values(ps.pos, ps.kind, surface, lists.short_start, lists.short_nbr, lists.long_start,
+                                       lists.long_nbr, ps.n_fluid, ps.n_rows, lat.re_density, lat.re_laplacian,
+                                       NONSINGULAR, HIGHER_ORDER, 2.0, 7.0, 1000.0, l0 / 2, force, normals, p_s, one)
+    three, normals3, p_s3 = b0.copy(), np.zeros((ps.n_fluid, 2)), np.zeros(ps.n_rows)
+    operators.surface_normals(ps.pos, surface, lists.short_start, lists.short_nbr, ps.n_fluid, lat.re_density,
+                              NONSINGULAR, normals3)
+    operators.half_spacing_surface_pressure(normals3, force, surface, ps.n_fluid, 1000.0, l0 / 2, p_s3)
+    three[surface] = 7.0 * p_s3[surface]
+    operators.lift_surface_pressure(ps.pos, ps.kind, surface, lists.long_start, lists.long_nbr, ps.n_rows,
+                                    lat.re_laplacian, NONSINGULAR, 2.0, p_s3, three, HIGHER_ORDER)
+    assert np.count_nonzero(p_s3) > 50 and np.all(p_s == p_s3)
+    assert np.abs(one - b0).max() > 1.0  # the lift did something
+    np.testing.assert_allclose(one, three, rtol=1e-12, atol=1e-9)
+
+
+def test_the_surface_values_from_the_neighbourhood_sums_equal_those_from_the_positions():
+    """What a step uses (Eq. (13)'s sum and the pair weights that `neighbourhood_sums` kept) against
+    `surface_dirichlet_values` from the positions, on case1's midway lattice at 12 mm with its top row
+    as the surface and the lattice slightly disturbed, under a tilted body force."""
+    from workbench.solvers.mps.kernels import lattice_constants
+    from workbench.solvers.mps.neighbours import VerletLists
+
+    case, l0 = load_case("case1"), 0.012
+    ps = build_particles(case, l0, 1, 2, "midway")
+    pos = ps.pos.copy()
+    pos[: ps.n_fluid] += np.random.default_rng(3).uniform(-0.05, 0.05, (ps.n_fluid, 2)) * l0
+    lat = lattice_constants(l0, 2.1, 2.1, NONSINGULAR, HIGHER_ORDER)
+    lists = VerletLists((-0.1, -0.1, 1.3, 0.7), ps.n_rows, ps.n_fluid, lat.re_density, lat.re_laplacian, 0.0)
+    lists.update(pos)
+    n = ps.n_rows
+    out = {k: np.zeros(n) for k in ("n", "norm", "div", "rate")}
+    wet, weights, vector = np.zeros(n, np.bool_), np.empty(len(lists.short_nbr)), np.zeros((n, 2))
+    operators.neighbourhood_sums(pos, np.zeros_like(pos), ps.kind, lists.short_start, lists.short_nbr, n,
+                                 lat.re_density, NONSINGULAR, lat.n0, True, False, False, out["n"], out["norm"],
+                                 out["div"], out["rate"], wet, weights, lat.re_laplacian, HIGHER_ORDER, vector)
+    surface = np.zeros(n, np.bool_)
+    surface[: ps.n_fluid] = ps.pos[: ps.n_fluid, 1] > 0.12 - l0
+    force = np.array([[0.8, -9.81]])
+    b0 = np.linspace(0.0, 1.0, n)
+    sums, p_sums = b0.copy(), np.zeros(n)
+    operators.surface_dirichlet_values_from_sums(vector, ps.kind, surface, lists.short_start, lists.short_nbr,
+                                                 ps.n_fluid, n, weights, 2.0, 7.0, 1000.0, l0 / 2, force, p_sums, sums)
+    direct, p_direct = b0.copy(), np.zeros(n)
+    operators.surface_dirichlet_values(pos, ps.kind, surface, lists.short_start, lists.short_nbr, lists.long_start,
+                                       lists.long_nbr, ps.n_fluid, n, lat.re_density, lat.re_laplacian, NONSINGULAR,
+                                       HIGHER_ORDER, 2.0, 7.0, 1000.0, l0 / 2, force, np.zeros((ps.n_fluid, 2)),
+                                       p_direct, direct)
+    assert np.count_nonzero(p_direct) > 50
+    np.testing.assert_allclose(p_sums, p_direct, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sums, direct, rtol=1e-12, atol=1e-9)

@@ -70,7 +70,7 @@ def velocity_divergence(pos, vel, start, nbr, n_rows, re, kernel, n0, out):
 @njit(cache=True, parallel=True)
 def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_surface_vector, with_divergence,
                        with_rate, n_out, surface_norm_out, divergence_out, rate_out, wet_out, pair_weights_out=None,
-                       re_laplacian=0.0, laplacian=EQ8):
+                       re_laplacian=0.0, laplacian=EQ8, surface_vector_out=None):
     """One pass over the short list for what the step needs at the temporary positions:
     the number density n (Eq. (7)), |F| (Eq. (13)), the divergence <div u> and the number-density
     rate Dn/Dt (HS) when asked for, and whether a row has a fluid neighbour within re. Each sum is
@@ -81,7 +81,9 @@ def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_
     With ``pair_weights_out`` (one entry per list entry; the enhanced scheme, whose Laplacian list
     is this list) it also keeps each pair's Laplacian weight at these positions (Eq. (8) or the HL,
     ``laplacian``, within ``re_laplacian``; -1 beyond it), what :func:`ppe_matrix_from_weights`
-    assembles the PPE from without a second pass over the positions."""
+    assembles the PPE from without a second pass over the positions. With ``surface_vector_out``
+    (and ``with_surface_vector``) it keeps the sum of Eq. (13) itself, sum_j (r_i - r_j) W / r, whose
+    direction is the outward normal (:func:`surface_dirichlet_values_from_sums`)."""
     for i in prange(n_rows):
         n = 0.0
         fx = 0.0
@@ -115,6 +117,9 @@ def neighbourhood_sums(pos, vel, kind, start, nbr, n_rows, re, kernel, n0, with_
         n_out[i] = n
         if with_surface_vector:
             surface_norm_out[i] = DIM / n0 * np.sqrt(fx * fx + fy * fy)
+            if surface_vector_out is not None:
+                surface_vector_out[i, 0] = fx
+                surface_vector_out[i, 1] = fy
         if with_divergence:
             divergence_out[i] = DIM / n0 * divergence
         if with_rate:
@@ -905,22 +910,24 @@ def surface_normals(pos, surface, start, nbr, n_fluid, re, kernel, out):  # the 
             out[i, 1] = fy / norm
 
 
+@njit(cache=True, inline="always")
+def _half_spacing_value(force, i, nx, ny, rho, depth):
+    """rho d max(0, -f . n) for particle i (``force`` (1, 2): uniform; else row i)."""
+    f = i if force.shape[0] > 1 else 0
+    pressing = -(force[f, 0] * nx + force[f, 1] * ny)
+    return rho * depth * pressing if pressing > 0.0 else 0.0
+
+
 @njit(cache=True)
 def half_spacing_surface_pressure(normals, force, surface, n_fluid, rho, depth, out):
     """p_s = rho d max(0, -f . n) at each fluid surface particle (0 elsewhere): the pressure a depth d
     (half a spacing) below a free surface of outward normal n under the body force f, i.e. the value
     that puts p = 0 on the surface of the particle's cell instead of at its centre (docs/mps.md,
     "Tanks of one's own"). ``force`` is (1, 2) (uniform) or (n_fluid, 2)."""
-    per_particle = force.shape[0] > 1
-    for i in range(out.shape[0]):
-        out[i] = 0.0
+    out[:] = 0.0
     for i in range(n_fluid):
-        if not surface[i]:
-            continue
-        f = i if per_particle else 0
-        pressing = -(force[f, 0] * normals[i, 0] + force[f, 1] * normals[i, 1])
-        if pressing > 0.0:
-            out[i] = rho * depth * pressing
+        if surface[i]:
+            out[i] = _half_spacing_value(force, i, normals[i, 0], normals[i, 1], rho, depth)
 
 
 @njit(cache=True)
@@ -941,3 +948,55 @@ def lift_surface_pressure(pos, kind, surface, start, nbr, n_rows, re_laplacian, 
             if r < re_laplacian:
                 acc += laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
         b[i] += coefficient * acc
+
+
+@njit(cache=True)
+def surface_dirichlet_values(pos, kind, surface, short_start, short_nbr, long_start, long_nbr, n_fluid, n_rows,
+                             re_density, re_laplacian, kernel, laplacian, coefficient, surface_diag, rho, depth,
+                             force, normals, p_surface, b):
+    """The half-spacing surface values into the PPE's right-hand side in one call: the normals, the
+    values p_s (:func:`half_spacing_surface_pressure`), b_s = surface_diag p_s on the surface rows
+    (their diagonal is surface_diag) and the lift of the known values into their neighbours' rows."""
+    surface_normals(pos, surface, short_start, short_nbr, n_fluid, re_density, kernel, normals)
+    half_spacing_surface_pressure(normals, force, surface, n_fluid, rho, depth, p_surface)
+    # the lift from the surface particles' side (the lists are symmetric): their few neighbourhoods
+    # instead of every row's (the same sums as lift_surface_pressure, in another order)
+    for j in range(n_fluid):
+        if not surface[j]:
+            continue
+        b[j] = surface_diag * p_surface[j]
+        if p_surface[j] == 0.0:
+            continue
+        for k in range(long_start[j], long_start[j + 1]):
+            i = long_nbr[k]
+            if i >= n_rows or kind[i] == DUMMY or surface[i]:
+                continue
+            r = np.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
+            if r < re_laplacian:
+                b[i] += coefficient * laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
+
+
+@njit(cache=True)
+def surface_dirichlet_values_from_sums(surface_vector, kind, surface, start, nbr, n_fluid, n_rows, pair_weights,
+                                       coefficient, surface_diag, rho, depth, force, p_surface, b):
+    """:func:`surface_dirichlet_values` from what :func:`neighbourhood_sums` kept at the same positions:
+    the normal from its sum of Eq. (13) (``surface_vector``, the same sum as :func:`surface_normals`'s)
+    and the lift's weights from its pair weights (``pair_weights[k]``, -1 beyond the Laplacian's
+    radius), without a pass over the positions."""
+    p_surface[:] = 0.0
+    for j in range(n_fluid):
+        if not surface[j]:
+            continue
+        norm = np.hypot(surface_vector[j, 0], surface_vector[j, 1])
+        value = 0.0
+        if norm > 1e-12:
+            value = _half_spacing_value(force, j, surface_vector[j, 0] / norm, surface_vector[j, 1] / norm, rho, depth)
+        p_surface[j] = value
+        b[j] = surface_diag * value
+        if value == 0.0:
+            continue
+        for k in range(start[j], start[j + 1]):
+            i = nbr[k]
+            if i >= n_rows or kind[i] == DUMMY or surface[i] or pair_weights[k] < 0.0:
+                continue
+            b[i] += coefficient * pair_weights[k] * value

@@ -132,6 +132,10 @@ class Simulation:
         self.full_occupancy = self._full_tank_occupancy() if settings.get("ppe_air_neighbours", False) else None
         self.probe_members = self._probe_members(settings["probe_radius"] * l0)
         self.probe_shift = self._probe_normal_shifts() if wall_offset(self.layout, l0) > 0.0 else None
+        # every probe's members in turn, for one pass over them all (probe_values)
+        self.probe_flat = (np.concatenate(self.probe_members) if self.probe_members else np.zeros(0, np.int64))
+        self.probe_sizes = np.array([len(m) for m in self.probe_members], dtype=float)
+        self.probe_starts = np.concatenate([[0], np.cumsum([len(m) for m in self.probe_members])[:-1]]).astype(np.int64)
         self.dummy_idx, self.dummy_wall = self._dummy_to_wall()
         self.timers = Timers()
         # bounds beyond which a fluid particle has left the tank (half a spacing behind the wall row)
@@ -140,7 +144,9 @@ class Simulation:
         #: surface rows at rho (l0 / 2) max(0, -f . n) instead of 0 (setting surface_pressure)
         self.surface_offset = settings.get("surface_pressure", "zero") == "half_spacing"
         self.surface_normal = np.zeros((self.n_fluid, 2))
+        self.surface_vector = np.zeros((self.n_rows, 2))  # Eq. (13)'s sum, kept by neighbourhood_sums
         self.p_surface = np.zeros(self.n_rows)
+        self.step_force: np.ndarray | None = None  # the explicit step's body force (explicit_step)
         self.dt_history: list[float] = []
         self.collisions = 0
         self.max_speed_seen = 0.0
@@ -214,9 +220,10 @@ class Simulation:
         return {"particle_area_m2": round(area, 8), "case_area_m2": round(case_area, 8),
                 "error_pct": round(error, 3), "layout": self.layout}
 
-    def _probe_normal_shifts(self) -> list[np.ndarray]:
-        """Per probe, from each member wall particle to the wall surface along the wall's normal: the
-        midway layout's wall particles sit half a spacing behind it (:func:`probe_values`)."""
+    def _probe_normal_shifts(self) -> np.ndarray:
+        """From each probe's member wall particles (all probes' members in turn) to the wall surface
+        along the wall's normal: the midway layout's wall particles sit half a spacing behind it
+        (:func:`probe_values`)."""
         from workbench.model.case import wall_normal
 
         shifts = []
@@ -224,25 +231,25 @@ class Simulation:
             normal = np.array(wall_normal(probe.wall))
             d = (np.array([probe.x, probe.y])[None, :] - self.pos[members]) @ normal
             shifts.append(d[:, None] * normal[None, :])
-        return shifts
+        return np.vstack(shifts) if shifts else np.zeros((0, 2))
 
     def probe_values(self, t: float = 0.0) -> np.ndarray:
         """The mean pressure of each probe's wall particles. On the midway layout each wet one's
         pressure is carried to the wall surface first, p + rho f . d with d its wall-normal distance to
         it: at a rigid flat wall the normal velocity vanishes, so dp/dn = rho f . n exactly (f the body
         force of the tank frame); the paper's layout has its wall particles on the wall itself."""
-        if self.probe_shift is None:
+        if self.probe_shift is None or not self.probe_members:
             return np.array([self.p[m].mean() for m in self.probe_members])
-        values = np.empty(len(self.probe_members))
-        for k, (members, shift) in enumerate(zip(self.probe_members, self.probe_shift)):
-            p = self.p[members]
-            if self.motion.rotates:
-                force = self.motion.body_force(self.pos[members], t, velocity=np.zeros((len(members), 2)))
-            else:
-                force = self.motion.uniform_body_force(t)[None, :]
-            carried = np.where(p > 0.0, np.maximum(p + self.rho * (force * shift).sum(axis=1), 0.0), 0.0)
-            values[k] = carried.mean()
-        return values
+        members = self.probe_flat
+        p = self.p[members]
+        if self.motion.rotates:
+            force = self.motion.body_force(self.pos[members], t, velocity=np.zeros((len(members), 2)))
+        elif self.step_force is not None:  # the last step's (at its middle): a correction of O(dt) less
+            force = self.step_force
+        else:
+            force = self.motion.uniform_body_force(t)[None, :]
+        carried = np.where(p > 0.0, np.maximum(p + self.rho * (force * self.probe_shift).sum(axis=1), 0.0), 0.0)
+        return np.add.reduceat(carried, self.probe_starts) / self.probe_sizes
 
     # ---- the step -------------------------------------------------------------------------------
 
@@ -255,6 +262,7 @@ class Simulation:
         lattice, lists = self.lattice, self.lists
         self.n_previous, self.n_k = self.n_k, self.n_previous  # keep n^(k-1) for the ECS source
         force = np.ascontiguousarray(self.body_force(t + 0.5 * dt), dtype=float)
+        self.step_force = force  # also the half-spacing surface values' body force
         if self.nu > 0.0 and self.one_list:  # n^k and the viscous term in one pass over the one list
             operators.number_density_and_laplacian_of_vector(
                 self.pos, self.vel, lists.short_start, lists.short_nbr, self.n_rows, self.n_fluid, lattice.re_density,
@@ -291,7 +299,8 @@ class Simulation:
         operators.neighbourhood_sums(self.pos, velocity, self.kind, lists.short_start, lists.short_nbr, self.n_rows,
                                      lattice.re_density, self.params.kernel, lattice.n0, with_surface,
                                      with_divergence, with_rate, self.n_star, self.surface_norm, self.divergence,
-                                     self.density_rate, self.wet, pair_weights, lattice.re_laplacian, self.laplacian)
+                                     self.density_rate, self.wet, pair_weights, lattice.re_laplacian, self.laplacian,
+                                     self.surface_vector if self.surface_offset and with_surface else None)
         fields = self.fields(velocity)
         fields.surface_norm = self.surface_norm if with_surface else None
         fields.divergence = self.divergence if with_divergence else None
@@ -326,7 +335,7 @@ class Simulation:
                                       lattice.re_density, self.params.kernel, lattice.n0, divergence)
         b = np.where(self.surface, 0.0, -self.rho * divergence)
         if self.surface_offset:
-            self._surface_values(t, b)
+            self._surface_values(np.ascontiguousarray(self.body_force(t), dtype=float), b)
         # incompressible: the quasi-compressibility (kappa ~ 1e-7 / Pa) would lower this pressure by
         # ~40 % in one solve; water's own kappa only keeps A regular
         dt = self.settings["dt_max"]
@@ -338,20 +347,22 @@ class Simulation:
         self._accept_pressure(p, ok, t, 0, "initial pressure equation")
         return self.ppe.stats.last_iterations
 
-    def _surface_values(self, t: float, b: np.ndarray) -> None:
+    def _surface_values(self, force: np.ndarray, b: np.ndarray, from_sums: bool = False) -> None:
         """The surface rows' Dirichlet values p_s = rho (l0 / 2) max(0, -f . n) into b: on their own
-        rows (the diagonal is surface_diag) and moved to the right-hand side of their neighbours'."""
+        rows (the diagonal is surface_diag) and moved to the right-hand side of their neighbours'.
+        ``force``: the body force of the step (the explicit step's, at mid-step)."""
         lattice, lists = self.lattice, self.lists
-        operators.surface_normals(self.pos, self.surface, lists.short_start, lists.short_nbr, self.n_fluid,
-                                  lattice.re_density, self.params.kernel, self.surface_normal)
-        force = np.ascontiguousarray(self.body_force(t), dtype=float)
-        operators.half_spacing_surface_pressure(self.surface_normal, force, self.surface, self.n_fluid, self.rho,
-                                                0.5 * self.l0, self.p_surface)
-        b[: self.n_fluid] = np.where(self.surface[: self.n_fluid], self.surface_diag * self.p_surface[: self.n_fluid],
-                                     b[: self.n_fluid])
-        operators.lift_surface_pressure(self.pos, self.kind, self.surface, lists.long_start, lists.long_nbr,
-                                        self.n_rows, lattice.re_laplacian, self.params.kernel,
-                                        lattice.laplacian_coefficient, self.p_surface, b, self.laplacian)
+        if from_sums:  # the step: what fields_with_sums kept at these positions
+            operators.surface_dirichlet_values_from_sums(
+                self.surface_vector, self.kind, self.surface, lists.short_start, lists.short_nbr, self.n_fluid,
+                self.n_rows, self.pair_weights, lattice.laplacian_coefficient, self.surface_diag, self.rho,
+                0.5 * self.l0, force, self.p_surface, b)
+            return
+        operators.surface_dirichlet_values(
+            self.pos, self.kind, self.surface, lists.short_start, lists.short_nbr, lists.long_start,
+            lists.long_nbr, self.n_fluid, self.n_rows, lattice.re_density, lattice.re_laplacian, self.params.kernel,
+            self.laplacian, lattice.laplacian_coefficient, self.surface_diag, self.rho, 0.5 * self.l0, force,
+            self.surface_normal, self.p_surface, b)
 
     def _accept_pressure(self, p: np.ndarray, ok: bool, t: float, step: int, what: str) -> None:
         """A solve's pressure becomes the state: fail if it did not converge, clip p < 0 (setting),
@@ -376,7 +387,9 @@ class Simulation:
         compressibility = self.rho * self.settings["compressibility"] / dt**2
         operators.quasi_compressibility_source(self.p[: self.n_rows], compressibility, self.surface, b)
         if self.surface_offset:
-            self._surface_values(t, b)
+            force = self.step_force if self.step_force is not None else self.body_force(t)
+            self._surface_values(np.ascontiguousarray(force, dtype=float), b,
+                                 from_sums=self.one_list and self.scheme.surface == "asymmetry")
         t0 = timers.add("ppe_source", t0)
         if self.one_list:  # the pair weights of fields_with_sums, at these positions
             matrix = operators.ppe_matrix_from_weights(self.kind, self.surface, lists.short_start, lists.short_nbr,

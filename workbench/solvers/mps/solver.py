@@ -288,7 +288,8 @@ class MPSEnhancedSolver(MPSSolver):
     #: 1e-7 instead of 1e-8 (docs/mps.md, "Speed, issue 25, second part"); 4: the Courant number 0.3
     #: instead of 0.2 (docs/mps.md, "Speed, issue 25, third part"); 5: the shifting sees the walls'
     #: normal component only (docs/mps.md, "Shifting along the walls") and the pressure solve goes to
-    #: 1e-6 (docs/mps.md, "Speed, issue 25, fifth part")
+    #: 1e-6 (docs/mps.md, "Speed, issue 25, fifth part"). The midway layout and the half-spacing
+    #: surface pressure are settings, measured and not taken (docs/mps.md, "Tanks of one's own")
     version = "5"
     plan_order = 35
     report_order = 25
