@@ -67,11 +67,9 @@ def ensemble(case_name: str, solver: str, members: int, profile: str = "default"
     print(f"ensemble: expected wall time {format_seconds(sum(known))} from recorded costs"
           + (f", plus {len(expected) - len(known)} run(s) with no recorded cost" if len(known) < len(expected) else ""),
           file=sys.stderr)
-    from workbench.execution.cluster import local_workers
+    from .validate import plan_workers
 
-    from .validate import runs_to_make
-
-    jobs = 1 if scheduler else local_workers(jobs, runs_to_make(costs))
+    jobs = plan_workers(jobs, scheduler, costs)
     if jobs > 1 or scheduler:
         from workbench.execution.cluster import execute_on_cluster
 

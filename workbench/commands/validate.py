@@ -169,6 +169,13 @@ def runs_to_make(expected: list[tuple[float | None, str]]) -> int:
     return sum(1 for _, source in expected if not source.startswith(("complete run exists", "will not run")))
 
 
+def plan_workers(jobs: int | str, scheduler: str | None, expected: list[tuple[float | None, str]]) -> int:
+    """The local workers for these runs (1: here, no local cluster; with ``scheduler`` its workers run them)."""
+    from workbench.execution.cluster import local_workers
+
+    return 1 if scheduler else local_workers(jobs, runs_to_make(expected))
+
+
 def where_it_runs(workers: int, jobs: int | str, scheduler: str | None) -> str:
     """The plan's line saying where its runs go."""
     from workbench.execution.cluster import AUTO
@@ -258,9 +265,7 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
 
     tasks = build_tasks(case_names, chosen, profile, verification, convergence, ensemble)
     expected = expected_costs(tasks, runs_root, force)
-    from workbench.execution.cluster import local_workers
-
-    workers = 1 if scheduler else local_workers(jobs, runs_to_make(expected))
+    workers = plan_workers(jobs, scheduler, expected)
     print_plan(tasks, expected, profile, where=where_it_runs(workers, jobs, scheduler))
     for name, why in unavailable.items():
         print(f"validate: {name} is not in the plan: {why}", file=sys.stderr)
@@ -279,8 +284,7 @@ def validate(cases: list[str] | None = None, solvers: list[str] | None = None, p
             tasks = tasks + more
             expected_more = expected_costs(more, runs_root, force)
             extra, interrupted = _execute(more, [e for e, _ in expected_more], runs_root, force,
-                                          1 if scheduler else local_workers(jobs, runs_to_make(expected_more)),
-                                          scheduler)
+                                          plan_workers(jobs, scheduler, expected_more), scheduler)
             results = results + extra
     problems = [] if interrupted else write_convergence_studies(tasks, runs_root, profile)
     return _finish(results, tasks, case_names, chosen, profile, runs_root, report_dir, update_baseline,

@@ -30,6 +30,7 @@ from .history import TRACKED, compare_with_baseline, load_history, record_histor
 from workbench.model.motion import TankMotion  # noqa: E402
 from workbench.files import atomic_write_json, atomic_write_text  # noqa: E402
 from workbench.rundir.directory import format_counts, format_resolution, git_commit  # noqa: E402
+from workbench.solvers.base import INITIAL_WATER_TOLERANCE_PCT  # noqa: E402
 from workbench.solvers.registry import report_rank  # noqa: E402
 from workbench.verification import UNDECIDED_FACTOR, VERIFICATION_MEMBERS, row_verdict  # noqa: E402
 from . import figures  # noqa: E402
@@ -101,10 +102,6 @@ class _FigureSink:
                            "caption": name})
 
 
-#: the table of runs marks a run whose initial water differs from the case's by more than this
-WATER_HELD_TOLERANCE_PCT = 2.0
-
-
 def _water_held(meta: dict) -> dict[str, Any]:
     """The run's initial water against the case's, where the solver records it (the MPS schemes:
     whole rows and columns of particles; details.initial_water): the table's text and its flag."""
@@ -112,7 +109,7 @@ def _water_held(meta: dict) -> dict[str, Any]:
     error = water.get("error_pct")
     if error is None:
         return {"water": "-", "water_off": False}
-    return {"water": f"{error:+.1f} %", "water_off": abs(error) > WATER_HELD_TOLERANCE_PCT}
+    return {"water": f"{error:+.1f} %", "water_off": abs(error) > INITIAL_WATER_TOLERANCE_PCT}
 
 
 def _case_context(cmp: CaseComparison, sink: _FigureSink, folder: Path, interactive: bool = True) -> dict[str, Any]:

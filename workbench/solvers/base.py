@@ -43,6 +43,9 @@ from workbench.rundir.directory import ENSEMBLE_MEMBER, ENSEMBLE_SEED
 from workbench.solvers.settings import SettingTable
 
 PROFILES = ("default", "quick")
+#: a run's ``details.initial_water`` (the water it starts with against the case's, ``error_pct``) is
+#: off beyond this: the solver says so as it starts and the report's table of runs marks it
+INITIAL_WATER_TOLERANCE_PCT = 2.0
 
 
 @dataclass

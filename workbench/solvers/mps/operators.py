@@ -954,26 +954,18 @@ def lift_surface_pressure(pos, kind, surface, start, nbr, n_rows, re_laplacian, 
 def surface_dirichlet_values(pos, kind, surface, short_start, short_nbr, long_start, long_nbr, n_fluid, n_rows,
                              re_density, re_laplacian, kernel, laplacian, coefficient, surface_diag, rho, depth,
                              force, normals, p_surface, b):
-    """The half-spacing surface values into the PPE's right-hand side in one call: the normals, the
-    values p_s (:func:`half_spacing_surface_pressure`), b_s = surface_diag p_s on the surface rows
-    (their diagonal is surface_diag) and the lift of the known values into their neighbours' rows."""
+    """The half-spacing surface values into the PPE's right-hand side in one call, from the positions
+    (the initial pressure; a step reads them from its sums, :func:`surface_dirichlet_values_from_sums`):
+    the normals, the values p_s (:func:`half_spacing_surface_pressure`), b_s = surface_diag p_s on the
+    surface rows (their diagonal is surface_diag) and the lift of the known values into their
+    neighbours' rows (:func:`lift_surface_pressure`)."""
     surface_normals(pos, surface, short_start, short_nbr, n_fluid, re_density, kernel, normals)
     half_spacing_surface_pressure(normals, force, surface, n_fluid, rho, depth, p_surface)
-    # the lift from the surface particles' side (the lists are symmetric): their few neighbourhoods
-    # instead of every row's (the same sums as lift_surface_pressure, in another order)
     for j in range(n_fluid):
-        if not surface[j]:
-            continue
-        b[j] = surface_diag * p_surface[j]
-        if p_surface[j] == 0.0:
-            continue
-        for k in range(long_start[j], long_start[j + 1]):
-            i = long_nbr[k]
-            if i >= n_rows or kind[i] == DUMMY or surface[i]:
-                continue
-            r = np.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
-            if r < re_laplacian:
-                b[i] += coefficient * laplacian_weight(r, re_laplacian, kernel, laplacian) * p_surface[j]
+        if surface[j]:
+            b[j] = surface_diag * p_surface[j]
+    lift_surface_pressure(pos, kind, surface, long_start, long_nbr, n_rows, re_laplacian, kernel, coefficient,
+                          p_surface, b, laplacian)
 
 
 @njit(cache=True)

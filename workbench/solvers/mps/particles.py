@@ -24,7 +24,6 @@ tank's own and a layer of depth h is h / l0 rows whose cells fill it exactly (ca
 200 x 20 = 4 000 fluid particles).
 """
 
-
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -83,21 +82,19 @@ def wall_offset(layout: str, l0: float) -> float:
     return 0.5 * l0 if layout == "midway" else 0.0
 
 
-def fluid_lattice(case: Case, l0: float, layout: str = "wall_lines") -> np.ndarray:
-    eps = 1e-6 * l0
-    x, y = np.meshgrid(_lattice_axis(case.tank.length, l0, layout), _lattice_axis(case.tank.height, l0, layout),
-                       indexing="ij")
-    x, y = x.ravel(), y.ravel()
-    keep = case.water.signed_distance(x, y) >= -eps
-    return np.column_stack([x[keep], y[keep]])
-
-
 def full_tank_lattice(case: Case, l0: float, layout: str = "wall_lines") -> np.ndarray:
     """The fluid lattice sites of the whole tank (as if it were full): the reference neighbourhood of
     the wall particles (the enhanced scheme's PPE, :func:`workbench.solvers.mps.operators.ppe_matrix`)."""
     x, y = np.meshgrid(_lattice_axis(case.tank.length, l0, layout), _lattice_axis(case.tank.height, l0, layout),
                        indexing="ij")
     return np.column_stack([x.ravel(), y.ravel()])
+
+
+def fluid_lattice(case: Case, l0: float, layout: str = "wall_lines") -> np.ndarray:
+    """The sites of the full tank's lattice where the case's initial water is."""
+    sites = full_tank_lattice(case, l0, layout)
+    keep = case.water.signed_distance(sites[:, 0], sites[:, 1]) >= -1e-6 * l0
+    return sites[keep]
 
 
 def build_particles(case: Case, l0: float, wall_layers: int = 1, dummy_layers: int = 2,

@@ -9,7 +9,7 @@ import math
 from workbench.model.case import Case
 from workbench.errors import InputError
 from workbench.solvers.perturbation import POSITION_FRACTION
-from workbench.solvers.base import Solver, SolverResult
+from workbench.solvers.base import INITIAL_WATER_TOLERANCE_PCT, Solver, SolverResult
 from workbench.solvers.settings import SettingTable, choice, flag, fraction, integer, number, positive, resolution
 from .scheme import COMPONENT_CHOICES, ENHANCED, PRESENT, TRADITIONAL, WATER_COMPRESSIBILITY, Scheme
 
@@ -140,11 +140,6 @@ ENHANCED_SETTINGS = (
 )
 
 
-#: a run whose particles hold more than this much too little or too much water says so as it starts
-#: (and the report's table of runs shows every run's figure)
-WATER_WARNING_PCT = 2.0
-
-
 class MPSSolver(Solver):
     name = "mps"
     variant = "present"
@@ -220,7 +215,7 @@ class MPSSolver(Solver):
             raise InputError(case.path, "water", f"no fluid particle fits at l0 = {settings['resolution']:g} m",
                              "a finer --resolution or more water")
         water = sim.initial_water()
-        if abs(water["error_pct"]) > WATER_WARNING_PCT:
+        if abs(water["error_pct"]) > INITIAL_WATER_TOLERANCE_PCT:
             progress.message(f"MPS {scheme.name}: the particles hold {water['error_pct']:+.1f} % of the case's water "
                              f"({water['particle_area_m2']:.4g} against {water['case_area_m2']:.4g} m2: whole rows and "
                              f"columns of l0 = {settings['resolution']:g} m); a spacing that divides the depth "
